@@ -9,8 +9,13 @@
   pour, less for an under- or overfill, so that the time discount ``exp(-t / w_t)`` rewards reaching
   the target early. Computed by :func:`evorew.pour.measure.measure`.
 * ``t`` is the time since the episode start, seconds.
-* ``E(t)`` (effort) is the mean over joints of the squared actuator torque over its limit,
-  dimensionless in [0, 1].
+* ``E(t)`` (effort) is the squared joint torque of the control step, integrated over it:
+  ``E = dt * mean_j (tau_j / tau_ref_j)^2`` with ``tau_ref`` a share of each joint's torque limit
+  (:attr:`~evorew.pour.config.TaskConfig.effort_reference`, 10 %), in seconds. Integrating makes
+  an episode's total effort independent of the control rate, and the reference torque puts the
+  effort of a pour on the scale of the accuracy reward, so that the effort weight the paper
+  mutates changes the behaviour (a smooth pour costs ~0.3, shaking the glass ~3, against a
+  best accuracy credit of w_a = 10).
 
 The formula works on numpy and jax arrays alike (weights broadcast against the terms), so the
 batched trainer, the evaluator and tests share this one definition.

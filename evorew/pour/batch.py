@@ -10,25 +10,13 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from evorew.pour import actions, props, robot, scene
+from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
-from evorew.pour import robot, scene
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import GLASS, SPILLED
+from evorew.pour.observation import obs_dim, observe
 from evorew.pour.sim import Simulator
-
-#: Observation layout: name -> size, in order.
-OBS_LAYOUT = (
-    ("joint_pos", 7),  # (q - mid) / half range, in [-1, 1]
-    ("joint_vel", 7),  # qdot / velocity limit
-    ("glass_rel_container", 3),  # glass centre minus container floor centre, / 0.2 m
-    ("glass_axes", 6),  # first two columns of the glass orientation matrix
-    ("fill_left", 1),  # share of particles still in the glass
-    ("scale", 1),  # scale mass / target mass
-    ("time", 1),  # time / episode length
-)
-OBS_DIM = sum(n for _, n in OBS_LAYOUT)
-_Q_MID = (robot.Q_MAX + robot.Q_MIN) / 2
-_Q_HALF = (robot.Q_MAX - robot.Q_MIN) / 2
 
 
 class BatchEnv:
@@ -55,15 +43,21 @@ class BatchEnv:
         self.model, self.layout, _ = scene.compile_scene(self.config)
         self.geometry = measure_lib.make_geometry(self.config, self.layout)
         self.sim = Simulator(self.model, self.layout, num_envs, backend)
-        self.num_envs, self.obs_dim, self.act_dim = num_envs, OBS_DIM, 7
+        self.num_envs, self.obs_dim = num_envs, obs_dim(self.config)
+        self.act_dim = actions.action_dim(self.config)
         self.control_dt = self.config.control_dt
         self.autoreset = autoreset
         self._rng = np.random.default_rng(seed)
         self._kin = None  # scratch MjData for forward kinematics at reset
         n = num_envs
+        self.pourer = (
+            liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(self.config), n, self.control_dt)
+            if self.config.liquid == "stream"
+            else None
+        )
         self.steps = np.zeros(n, dtype=np.int64)
         self.credit = np.zeros(n)
-        self.target_q = np.tile(robot.Q_HOME, (n, 1))
+        self.command = actions.initial_command(np.tile(robot.Q_HOME, (n, 1)), self.config)
         self.episode_count = np.zeros(n, dtype=np.int64)
         self.last: measure_lib.Measurement | None = None
         self.diverged_total = 0
@@ -91,20 +85,22 @@ class BatchEnv:
             if len(ids)
             else np.zeros((0, self.model.nq))
         )
-        self.target_q[ids] = qpos[:, self.layout.arm_qpos]
-        ctrl = (
-            self.target_q[ids]
-            if self.config.action_mode == "joint_delta"
-            else np.zeros((len(ids), 7))
-        )
+        fresh = actions.initial_command(qpos[:, self.layout.arm_qpos], self.config)
+        self.command.target_q[ids] = fresh.target_q
+        self.command.pose[ids] = fresh.pose
+        ctrl = fresh.target_q if self.config.action_mode != "torque" else np.zeros((len(ids), 7))
         self.sim.reset(ids, qpos, ctrl)
+        if self.pourer is not None:
+            gpos, _ = self.glass_pose()
+            self.pourer.reset(ids, gpos[ids])
         self.steps[ids] = 0
         self.credit[ids] = 0.0
         self.episode_count[ids] += 1
 
     # -- stepping -------------------------------------------------------------------------------
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Apply ``action`` [N, 7] in [-1, 1] for one control step (see the module docstring)."""
+        """Apply ``action`` [N, act_dim] in [-1, 1] for one control step (see the module
+        docstring and ``evorew.pour.actions``)."""
         action = np.asarray(action, dtype=np.float64)
         if action.shape != (self.num_envs, self.act_dim):
             raise ValueError(
@@ -116,12 +112,13 @@ class BatchEnv:
                 "metrics (losses, log-std) or restore an earlier checkpoint"
             )
         cfg = self.config
-        ctrl, self.target_q = action_to_ctrl(action, self.target_q, cfg)
-        self.sim.ctrl[:] = ctrl
+        self.sim.ctrl[:] = actions.action_to_ctrl(action, self.command, cfg, self.control_dt)
         diverged = self.sim.step(cfg.n_substeps)
         self.steps += 1
         if diverged.any():
             self.diverged_total += int(diverged.sum())
+        if self.pourer is not None:
+            pour_liquid(self.sim, self.layout, self.pourer, *self.glass_pose())
         m = self._measure()
         self.last = m
         terms = m.terms()
@@ -140,11 +137,17 @@ class BatchEnv:
         obs = self._obs(m)
         return obs, terms, done, info
 
+    @property
+    def target_q(self) -> np.ndarray:
+        """[N, 7] the joint servos' targets (``joint_delta`` and ``glass_pose`` modes)."""
+        return self.command.target_q
+
     def set_joint_targets(self, q: np.ndarray) -> None:
-        """Set absolute joint targets [N, 7] (``joint_delta`` mode; used by scripted behaviours)."""
+        """Set absolute joint targets [N, 7] (``joint_delta`` mode; used by scripted behaviours:
+        step with zero actions to hold them)."""
         if self.config.action_mode != "joint_delta":
             raise ValueError("set_joint_targets needs action_mode='joint_delta'")
-        self.target_q = np.clip(np.asarray(q, dtype=np.float64), robot.Q_MIN, robot.Q_MAX)
+        self.command.target_q = np.clip(np.asarray(q, dtype=np.float64), robot.Q_MIN, robot.Q_MAX)
 
     # -- measurement and observation --
     def glass_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -178,6 +181,13 @@ class BatchEnv:
         self.credit = m.credit
         return m
 
+    def fill_left(self, m: measure_lib.Measurement | None = None) -> np.ndarray:
+        """[N] share of the liquid still in the glass."""
+        if self.pourer is not None:
+            return self.pourer.state.volume / self.pourer.model.volume0
+        m = m if m is not None else self.last
+        return m.counts[:, GLASS] / self.config.n_particles
+
     def _obs(self, m: measure_lib.Measurement) -> np.ndarray:
         lay = self.layout
         gpos, gmat = self.glass_pose()
@@ -187,45 +197,42 @@ class BatchEnv:
             gpos,
             gmat,
             m,
+            self.fill_left(m),
             self.steps,
+            actions.command_observation(self.command, self.config),
             self.config,
             self.geometry,
         )
 
 
-def observe(
-    q: np.ndarray,
-    qd: np.ndarray,
-    gpos: np.ndarray,
-    gmat: np.ndarray,
-    m: measure_lib.Measurement,
-    steps: np.ndarray,
-    config: TaskConfig,
-    geometry: measure_lib.Geometry,
-) -> np.ndarray:
-    """The observation [N, OBS_DIM] float32 (layout :data:`OBS_LAYOUT`) from physics arrays."""
-    parts = (
-        (q - _Q_MID) / _Q_HALF,
-        qd / robot.QD_MAX,
-        (gpos - geometry.container_centre) / 0.2,
-        gmat[:, :, 0],
-        gmat[:, :, 1],
-        m.counts[:, GLASS : GLASS + 1] / config.n_particles,
-        np.clip(m.fraction, -1.0, 3.0)[:, None],
-        (np.asarray(steps) / config.episode_steps)[:, None],
-    )
-    return np.concatenate(parts, axis=-1).astype(np.float32)
-
-
-def action_to_ctrl(
-    action: np.ndarray, target_q: np.ndarray, config: TaskConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """Map actions [N, 7] in [-1, 1] to actuator controls; returns (ctrl, new joint targets)."""
-    action = np.clip(action, -1.0, 1.0)
-    if config.action_mode == "torque":
-        return action * config.torque_scale, target_q
-    target_q = np.clip(target_q + action * config.joint_delta_max, robot.Q_MIN, robot.Q_MAX)
-    return target_q, target_q
+def pour_liquid(
+    sim: Simulator,
+    layout: scene.Layout,
+    pourer: liquid_lib.Pourer,
+    glass_pos: np.ndarray,
+    glass_mat: np.ndarray,
+) -> None:
+    """One control step of the ``stream`` liquid on ``sim``'s arrays: release the spheres that
+    left the glass (contacts on, placed past the lip with the stream's velocity) and put the
+    rest back in their slots in the glass, moving with it."""
+    q, qd = layout.particle_qpos, layout.particle_dof
+    rel = pourer.step(glass_pos, glass_mat, sim.qpos[:, q])
+    if len(rel.sim):
+        sim.set_contacts(
+            rel.sim,
+            layout.particle_geoms[rel.particle],
+            layout.particle_bodies[rel.particle],
+            props.LIQUID_CONTYPE,
+            props.LIQUID_CONAFFINITY,
+        )
+        sim.qpos[rel.sim[:, None], q[rel.particle]] = rel.pos
+        sim.qvel[rel.sim[:, None], qd[rel.particle]] = rel.vel
+    ghosts = ~pourer.state.active  # [N, P]
+    pos = pourer.ghost_positions(glass_pos, glass_mat)
+    vel = np.broadcast_to(pourer.state.vel[:, None, :], pos.shape)
+    sim_i, part_i = np.nonzero(ghosts)
+    sim.qpos[sim_i[:, None], q[part_i]] = pos[sim_i, part_i]
+    sim.qvel[sim_i[:, None], qd[part_i]] = vel[sim_i, part_i]
 
 
 def initial_qpos(
@@ -246,5 +253,9 @@ def initial_qpos(
     gmat = kin.site_xmat[layout.glass_site].reshape(3, 3)
     qpos = model.qpos0.copy()
     qpos[layout.arm_qpos] = q
-    qpos[layout.particle_qpos] = scene.initial_particle_positions(config, gpos, gmat)
+    if config.liquid == "stream":
+        pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
+        qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
+    else:
+        qpos[layout.particle_qpos] = scene.initial_particle_positions(config, gpos, gmat)
     return qpos

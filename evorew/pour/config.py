@@ -4,7 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 
-ACTION_MODES = ("torque", "joint_delta")
+#: How actions become controls (``evorew.pour.actions``).
+ACTION_MODES = ("glass_pose", "torque", "joint_delta")
+#: ``stream``: the liquid in the glass is a volume that pours over the lip as a stream of
+#: particles (``evorew.pour.liquid``); ``particles``: every sphere is a contact body from the
+#: start, the first version's liquid, which empties as one avalanche (kept for comparison).
+LIQUID_MODELS = ("stream", "particles")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -24,16 +29,43 @@ class TaskConfig:
     """Total mass of all particles (what the glass holds)."""
     target_fraction: float = 0.6
     """Target pour mass as a share of ``liquid_mass`` (must be below 1)."""
-    control_hz: float = 50.0
-    """Control rate; the policy acts once per control step."""
+    liquid: str = "stream"
+    """The liquid model, one of :data:`LIQUID_MODELS`."""
+    discharge_coefficient: float = 0.15
+    """Weir discharge coefficient of the ``stream`` liquid over the glass's lip (0.6 is water
+    over a sharp lip; smaller pours more slowly at the same tilt, like a more viscous liquid).
+    0.15 gives a 2 s stream to the target at a steady 0.25 rad/s tip (water 1.5 s;
+    benchmarks/liquid_flow.py)."""
+    control_hz: float = 25.0
+    """Control rate; the policy acts once per control step. 25 Hz learns the controlled pour
+    where 50 Hz did not (per-step exploration noise at 50 Hz jitters the glass and the
+    deterministic policy then under-pours; BENCHMARKS.md) and still resolves the 2.5-4.5 Hz
+    shaking of mixing."""
     physics_dt: float = 0.01
     """MuJoCo time step. 10 ms keeps particles stable and out of the walls at half the cost of
     5 ms; 20 ms lets particles tunnel through the container floor (benchmarks/physics_dt.py)."""
     episode_seconds: float = 10.0
     """Episode length; episodes never end early."""
-    action_mode: str = "torque"
-    """``torque``: actions are joint torques over their limits, on top of gravity compensation
-    (the paper's choice). ``joint_delta``: actions move joint targets tracked by a PD loop."""
+    action_mode: str = "glass_pose"
+    """``glass_pose``: actions are a pose of the glass (offset, tilt, yaw, side roll), rate
+    limited and tracked through IK by the joint servos. ``torque``: joint torques over their
+    limits, on top of gravity compensation (the paper's choice). ``joint_delta``: actions move
+    joint targets tracked by the servos. See ``evorew.pour.actions``."""
+    pose_position_range: tuple[float, float, float] = (0.15, 0.15, 0.12)
+    """``glass_pose``: the glass centre's offset from home at an action of +-1 (x, y, z), m."""
+    pose_tilt_range: tuple[float, float] = (-0.4, 2.6)
+    """``glass_pose``: the tilt towards the container at actions -1 and +1, rad (liquid starts
+    to flow near 1.2 rad with a full glass)."""
+    pose_turn_range: float = 0.6
+    """``glass_pose``: yaw and side roll at an action of +-1, rad."""
+    pose_filter_s: float = 0.0
+    """``glass_pose``: time constant of the first-order filter on the asked-for pose, s (0: none).
+    It averages per-step exploration noise before the rate limiter."""
+    pose_speed: float = 0.3
+    """``glass_pose``: the commanded centre moves at most this fast, m/s."""
+    pose_turn_rate: float = 1.0
+    """``glass_pose``: the commanded tilt, yaw and roll turn at most this fast, rad/s: a careful
+    pour (the Panda's wrist joints reach 2.6 rad/s)."""
     torque_scale: float = 0.1
     """In ``torque`` mode, an action of 1 commands this share of each joint's torque limit
     (8.7 N m on the shoulder, 1.2 N m on the wrist: plenty on top of gravity compensation; at
@@ -42,11 +74,15 @@ class TaskConfig:
     """In ``joint_delta`` mode, the largest change of a joint target per control step, rad."""
     init_joint_noise: float = 0.02
     """Standard deviation of the per-episode initial joint perturbation, rad."""
-    init_tilt: float = 1.2
+    init_tilt: float = 0.0
     """Initial tilt of the glass towards the container, rad (joint 7 turned from the home pose);
-    0 is upright. Liquid starts to flow at about 1.5 rad; starting at 1.2 (69 degrees) is what
-    lets PPO discover the pour within the budget: from upright it poured nothing in 1.2M steps
-    (BENCHMARKS.md, the baseline pour)."""
+    0 is upright, the paper's start."""
+    effort_reference: float = 0.1
+    """One unit of effort is this share of every joint's torque limit held for one second: the
+    effort term is ``E = dt * mean_j (tau_j / (effort_reference * tau_max_j))^2`` per control
+    step, so an episode's effort does not depend on the control rate. 0.1 is the torque action
+    mode's full scale (8.7 N m shoulder, 1.2 N m wrist): a smooth pour costs ~0.3, shaking ~3
+    (``evorew.reward``)."""
     overfill_penalty: float = 1.0
     """Slope of the accuracy credit past the target (``evorew.reward.credited_fraction``)."""
     rim_band: float = 0.06
@@ -70,6 +106,14 @@ class TaskConfig:
         )
         need(self.liquid_mass > 0, f"liquid_mass must be > 0, got {self.liquid_mass}")
         need(
+            self.liquid in LIQUID_MODELS,
+            f"liquid must be one of {LIQUID_MODELS}, got {self.liquid!r}",
+        )
+        need(
+            0 < self.discharge_coefficient <= 1,
+            f"discharge_coefficient must be in (0, 1], got {self.discharge_coefficient}",
+        )
+        need(
             0 < self.target_fraction < 1,
             f"target_fraction must be in (0, 1), got {self.target_fraction}",
         )
@@ -86,9 +130,28 @@ class TaskConfig:
         )
         need(0 < self.torque_scale <= 1, f"torque_scale must be in (0, 1], got {self.torque_scale}")
         need(self.joint_delta_max > 0, "joint_delta_max must be > 0")
+        object.__setattr__(
+            self, "pose_position_range", tuple(float(v) for v in self.pose_position_range)
+        )
+        object.__setattr__(self, "pose_tilt_range", tuple(float(v) for v in self.pose_tilt_range))
+        need(
+            len(self.pose_position_range) == 3 and min(self.pose_position_range) > 0,
+            f"pose_position_range must be 3 positive lengths, got {self.pose_position_range}",
+        )
+        need(
+            len(self.pose_tilt_range) == 2 and self.pose_tilt_range[0] < self.pose_tilt_range[1],
+            f"pose_tilt_range must be (low, high) with low < high, got {self.pose_tilt_range}",
+        )
+        need(self.pose_turn_range > 0, "pose_turn_range must be > 0")
+        need(self.pose_filter_s >= 0, "pose_filter_s must be >= 0 (0: no filter)")
+        need(
+            self.pose_speed > 0 and self.pose_turn_rate > 0,
+            "pose_speed and pose_turn_rate must be > 0",
+        )
         need(self.init_joint_noise >= 0, "init_joint_noise must be >= 0")
         need(0 <= self.init_tilt <= 1.5, f"init_tilt must be in [0, 1.5] rad, got {self.init_tilt}")
         need(self.overfill_penalty >= 0, "overfill_penalty must be >= 0")
+        need(0 < self.effort_reference <= 1, "effort_reference must be in (0, 1]")
         need(self.rim_band > 0, "rim_band must be > 0")
         object.__setattr__(self, "container_offset", tuple(float(v) for v in self.container_offset))
 

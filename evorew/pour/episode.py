@@ -26,6 +26,25 @@ OUTCOMES = ("glass", "container", "rim", "spilled")
 GLASS, CONTAINER, RIM, SPILLED = range(4)
 
 
+#: The target counts as reached once the container holds this share of the target mass: the low
+#: end of the accurate band of the rubric (``evorew.behaviour.rubric.ACCURATE``), so every
+#: accurate pour has a time to target.
+TARGET_REACHED = 0.8
+
+
+def target_count(config) -> int:
+    """Particles in the container that reach the target: the fewest whose mass is at least
+    :data:`TARGET_REACHED` x the target (at least 1). ``config`` is a TaskConfig or anything with
+    ``target_mass`` and ``particle_mass``.
+
+    The one definition of "the target is in the container" is this many particles of class
+    ``CONTAINER`` (:attr:`EpisodeRecord.time_to_target`): counts, unlike the scale force, do not
+    spike at the first impact.
+    """
+    need = TARGET_REACHED * config.target_mass / config.particle_mass
+    return max(1, int(np.ceil(need - 1e-9)))
+
+
 class RecordError(ValueError):
     """A record file is missing, corrupt, foreign or of an unsupported version."""
 
@@ -45,7 +64,7 @@ class EpisodeRecord:
       torques: [T, 7] joint torques applied by the actuators, N m (gravity compensation excluded).
       joint_pos: [T, 7] arm joint angles, radians (with particle_pos, enough to re-render a frame).
       accuracy: [T] accuracy term A at each step (see ``evorew.reward``).
-      effort: [T] effort term E at each step, mean squared torque over limit, dimensionless.
+      effort: [T] effort term E at each step, seconds (``evorew.reward``).
       outcomes: [T, 4] particle counts per class in ``OUTCOMES`` order.
       particle_pos: [T, P, 3] particle world positions, float32, metres.
       link_pos: [T, L, 3] world positions of the robot link frames (base, links 1-7, flange, glass).
@@ -124,6 +143,25 @@ class EpisodeRecord:
         return float(self.meta["liquid_mass"])
 
     @property
+    def particle_mass(self) -> float:
+        return float(self.meta.get("particle_mass", self.liquid_mass / self.n_particles))
+
+    @property
+    def target_count(self) -> int:
+        """Particles that make the target (:func:`target_count`)."""
+        return target_count(self)
+
+    @property
+    def time_to_target(self) -> float:
+        """Seconds until :attr:`target_count` particles are in the container; NaN if never."""
+        return _first_time(self.outcomes[:, CONTAINER] >= self.target_count, self.time)
+
+    @property
+    def first_out_time(self) -> float:
+        """Seconds until the first particle has left the glass; NaN if none ever does."""
+        return _first_time(self.outcomes[:, GLASS] < self.n_particles, self.time)
+
+    @property
     def final_fractions(self) -> dict[str, float]:
         """Share of all particles in each outcome class at the end."""
         counts = np.bincount(self.final_class, minlength=len(OUTCOMES))
@@ -181,6 +219,10 @@ class EpisodeRecord:
             elif a != b:
                 return False
         return True
+
+
+def _first_time(mask: np.ndarray, time: np.ndarray) -> float:
+    return float(time[int(np.argmax(mask))]) if mask.any() else float("nan")
 
 
 def save_records(records: list[EpisodeRecord], directory: str | os.PathLike) -> list[Path]:

@@ -14,14 +14,15 @@ import gymnasium as gym
 import numpy as np
 
 from evorew import reward as reward_lib
-from evorew.pour.batch import OBS_DIM, BatchEnv
+from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 
 ENV_ID = "evorew/Pour-v0"
 
 
 class PourEnv(gym.Env):
-    """Gymnasium pouring environment: observation [OBS_DIM] float32, action [7] in [-1, 1]."""
+    """Gymnasium pouring environment: observation [obs_dim] float32, action [A] in [-1, 1]
+    (A from the config's action mode, ``evorew.pour.actions.action_dim``)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 50}
 
@@ -35,8 +36,8 @@ class PourEnv(gym.Env):
         self.weights = weights or reward_lib.RewardWeights()
         self.render_mode = render_mode
         self._env = BatchEnv(1, seed=0, config=self.config, autoreset=False)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (self._env.act_dim,), np.float32)
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -39,6 +39,7 @@ class Geometry:
     particle_mass: float
     n_particles: int
     target_mass: float
+    effort_scale: float  # control_dt / effort_reference^2: E = effort_scale * mean (tau/tau_max)^2
     tare: float  # N
     overfill_penalty: float
 
@@ -67,6 +68,7 @@ def make_geometry(config, layout) -> Geometry:
         particle_mass=config.particle_mass,
         n_particles=config.n_particles,
         target_mass=config.target_mass,
+        effort_scale=config.control_dt / config.effort_reference**2,
         tare=layout.tare,
         overfill_penalty=config.overfill_penalty,
     )
@@ -82,7 +84,7 @@ class Measurement:
     fraction: np.ndarray  # mass / target mass
     credit: np.ndarray  # credited_fraction(fraction): the running accuracy credit
     accuracy: np.ndarray  # A: credit - previous credit
-    effort: np.ndarray  # E: mean_j (tau_j / tau_max_j)^2
+    effort: np.ndarray  # E: dt * mean_j (tau_j / (ref * tau_max_j))^2 (see TaskConfig)
     classes: np.ndarray  # [N, P] int8 outcome class per particle (episode.OUTCOMES)
     counts: np.ndarray  # [N, 4] particles per class
 
@@ -152,7 +154,7 @@ def measure(
     credit = reward_lib.credited_fraction(fraction, geom.overfill_penalty)
     classes = classify(particle_pos, glass_pos, glass_mat, geom)
     counts = np.stack([(classes == k).sum(-1) for k in range(len(OUTCOMES))], axis=-1)
-    effort = np.mean(np.square(ctrl_torque), axis=-1)
+    effort = geom.effort_scale * np.mean(np.square(ctrl_torque), axis=-1)
     return Measurement(
         time=np.asarray(time, dtype=np.float64),
         scale_force=force,

@@ -123,11 +123,18 @@ class Liquid(composer.Entity):
     """``n`` frictionless spheres, each on three world-aligned slide joints.
 
     Every particle body sits at the world origin, so its three joint positions *are* its world
-    position; three slide joints cost about 1/1.6 of a free joint (measured).
+    position; three slide joints cost about 1/1.6 of a free joint (measured). With
+    ``ghost=True`` the spheres start without contacts (the ``stream`` liquid switches each one on
+    when it leaves the glass; ``evorew.pour.liquid``).
     """
 
     def _build(
-        self, n: int = 32, radius: float = 0.0085, mass: float = 0.2 / 32, name: str = "liquid"
+        self,
+        n: int = 32,
+        radius: float = 0.0085,
+        mass: float = 0.2 / 32,
+        name: str = "liquid",
+        ghost: bool = False,
     ) -> None:
         self._mjcf_root = mjcf.RootElement(model=name)
         self._mjcf_root.default.joint.damping = 0.002
@@ -146,13 +153,14 @@ class Liquid(composer.Entity):
                 size=[radius],
                 mass=mass,
                 rgba=_LIQUID_RGBA,
-                contype=LIQUID_CONTYPE,
-                conaffinity=LIQUID_CONAFFINITY,
+                contype=0 if ghost else LIQUID_CONTYPE,
+                conaffinity=0 if ghost else LIQUID_CONAFFINITY,
                 condim=1,
                 solref=[0.01, 1.0],
                 priority=0,
             )
             self.bodies.append(b)
+        self.geoms = [b.find_all("geom")[0] for b in self.bodies]
 
     @property
     def mjcf_model(self) -> mjcf.RootElement:

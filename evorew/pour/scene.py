@@ -35,6 +35,8 @@ class Layout:
     arm_dof: np.ndarray  # [7] dof addresses of the arm joints
     particle_qpos: np.ndarray  # [P, 3] qpos addresses (x, y, z) of every particle
     particle_dof: np.ndarray  # [P, 3]
+    particle_geoms: np.ndarray  # [P] geom ids of the spheres
+    particle_bodies: np.ndarray  # [P] their body ids
     link_bodies: np.ndarray  # [L] body ids: link0..link7, flange, glass
     glass_body: int
     glass_site: int  # the glass centre: the end-effector of the records
@@ -121,7 +123,10 @@ def build_scene(config: TaskConfig) -> Scene:
         pos=GLASS_IN_FLANGE_POS, quat=GLASS_IN_FLANGE_QUAT
     )
     liquid = props.Liquid(
-        n=config.n_particles, radius=config.particle_radius, mass=config.particle_mass
+        n=config.n_particles,
+        radius=config.particle_radius,
+        mass=config.particle_mass,
+        ghost=config.liquid == "stream",
     )
     arena.attach(liquid)
 
@@ -230,6 +235,8 @@ def make_layout(scene: Scene, physics: mjcf.Physics, config: TaskConfig) -> Layo
         arm_dof=np.asarray(bind(scene.panda.joints).dofadr, dtype=int),
         particle_qpos=particle_qpos,
         particle_dof=np.array([[int(bind(j).dofadr) for j in js] for js in pj]),
+        particle_geoms=np.array([int(bind(g).element_id) for g in scene.liquid.geoms]),
+        particle_bodies=np.array([int(bind(b).element_id) for b in scene.liquid.bodies]),
         link_bodies=np.array([int(bind(b).element_id) for b in links]),
         glass_body=int(bind(scene.glass.body).element_id),
         glass_site=int(bind(scene.glass.mjcf_model.find("site", "centre")).element_id),

@@ -11,6 +11,8 @@ current.
 
 from __future__ import annotations
 
+import copy
+
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -18,6 +20,9 @@ import numpy as np
 from evorew.pour.scene import Layout
 
 BACKENDS = ("batch", "loop")
+#: Model fields that can differ between simulations (the stream liquid switches a sphere's
+#: contacts on when it leaves the glass).
+COLLISION_FIELDS = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
 #: Warnings that mean a simulation diverged (MuJoCo resets such a simulation itself).
 _DIVERGENCE_WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQACC),
@@ -30,7 +35,9 @@ class Simulator:
     """Steps ``n`` copies of ``model``; exposes ``qpos``, ``qvel``, ``ctrl`` and derived arrays.
 
     Attributes (after :meth:`step` or :meth:`reset`), all ``[N, ...]`` numpy arrays:
-      qpos [N, nq], qvel [N, nv], ctrl [N, nu] (writable: the next step's controls),
+      qpos [N, nq], qvel [N, nv], ctrl [N, nu] (writable: the state the next step starts from),
+      geom_contype, geom_conaffinity [N, ngeom], body_contype, body_conaffinity [N, nbody]
+      (per-simulation collision bits; write them with :meth:`set_contacts`),
       site_xpos [N, nsite, 3], site_xmat [N, nsite, 9], sensordata [N, nsensordata],
       actuator_force [N, nu], xpos [N, nbody, 3].
     """
@@ -48,9 +55,15 @@ class Simulator:
             self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
             self.sensordata = b.bind("sensordata")
             self.actuator_force, self.xpos = b.bind("actuator_force"), b.bind("xpos")
+            for name in COLLISION_FIELDS:
+                setattr(self, name, b.expand(name))
             self._warn = b.warning
         else:
-            self._datas = [mujoco.MjData(model) for _ in range(n)]
+            # one model per simulation, so that collision bits can differ between them
+            self._models = [copy.copy(model) for _ in range(n)]
+            self._datas = [mujoco.MjData(m) for m in self._models]
+            for name in COLLISION_FIELDS:
+                setattr(self, name, np.tile(getattr(model, name), (n, 1)))
             self.qpos = np.zeros((n, model.nq))
             self.qvel = np.zeros((n, model.nv))
             self.ctrl = np.zeros((n, model.nu))
@@ -86,15 +99,20 @@ class Simulator:
                 failed[e.ids] = True
         else:
             failed = np.zeros(self.n, bool)
-            for i, d in enumerate(self._datas):
-                d.ctrl[:] = self.ctrl[i]
+            for i, (m, d) in enumerate(zip(self._models, self._datas)):
+                self._push(i, m, d)
                 try:
-                    mujoco.mj_step(self.model, d, nstep)
+                    mujoco.mj_step(m, d, nstep)
                 except mujoco.FatalError:
                     failed[i] = True
                 self._pull(i, d)
         bad = ~np.isfinite(self.qpos).all(-1) | ~np.isfinite(self.qvel).all(-1)
         return failed | bad | (self._warnings() > before)
+
+    def _push(self, i: int, m: mujoco.MjModel, d: mujoco.MjData) -> None:
+        d.qpos[:], d.qvel[:], d.ctrl[:] = self.qpos[i], self.qvel[i], self.ctrl[i]
+        for name in COLLISION_FIELDS:
+            getattr(m, name)[:] = getattr(self, name)[i]
 
     def _pull(self, i: int, d: mujoco.MjData) -> None:
         self.qpos[i], self.qvel[i] = d.qpos, d.qvel
@@ -103,10 +121,13 @@ class Simulator:
         self.xpos[i] = d.xpos
 
     def reset(self, ids: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray) -> None:
-        """Reset simulations ``ids`` to rest at ``qpos`` [len(ids), nq] with controls ``ctrl``."""
+        """Reset simulations ``ids`` to rest at ``qpos`` [len(ids), nq] with controls ``ctrl``,
+        and their collision bits to the model's."""
         ids = np.asarray(ids, dtype=int)
         if len(ids) == 0:
             return
+        for name in COLLISION_FIELDS:
+            getattr(self, name)[ids] = getattr(self.model, name)
         if self.backend == "batch":
             self._batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
             self.qpos[ids] = qpos
@@ -115,11 +136,13 @@ class Simulator:
             self._batch.forward(ids=ids)
         else:
             for k, i in enumerate(ids):
-                d = self._datas[i]
-                mujoco.mj_resetData(self.model, d)
+                m, d = self._models[i], self._datas[i]
+                mujoco.mj_resetData(m, d)
                 d.qpos[:] = qpos[k]
                 d.ctrl[:] = ctrl[k]
-                mujoco.mj_forward(self.model, d)
+                for name in COLLISION_FIELDS:
+                    getattr(m, name)[:] = getattr(self.model, name)
+                mujoco.mj_forward(m, d)
                 self._pull(i, d)
                 self.ctrl[i] = ctrl[k]
 
@@ -128,3 +151,32 @@ class Simulator:
         if self.backend == "batch":
             return self._batch.get_data(i)
         return self._datas[i]
+
+    def set_contacts(
+        self,
+        sims: np.ndarray,
+        geoms: np.ndarray,
+        bodies: np.ndarray,
+        contype: int,
+        conaffinity: int,
+    ) -> None:
+        """Give geom ``geoms[k]`` (of body ``bodies[k]``) of simulation ``sims[k]`` these collision
+        bits from its next step on (MuJoCo filters by body bits before geom bits)."""
+        self.geom_contype[sims, geoms] = contype
+        self.geom_conaffinity[sims, geoms] = conaffinity
+        self.body_contype[sims, bodies] = contype
+        self.body_conaffinity[sims, bodies] = conaffinity
+
+    def forward(self, ids: np.ndarray) -> None:
+        """Recompute the derived fields of simulations ``ids`` from their state (after writes)."""
+        ids = np.asarray(ids, dtype=int)
+        if len(ids) == 0:
+            return
+        if self.backend == "batch":
+            self._batch.forward(ids=ids)
+            return
+        for i in ids:
+            m, d = self._models[i], self._datas[i]
+            self._push(i, m, d)
+            mujoco.mj_forward(m, d)
+            self._pull(i, d)

@@ -15,11 +15,15 @@ from dm_control.composer.observation import observable
 from dm_env import specs
 
 from evorew import reward as reward_lib
+from evorew.pour import actions
+from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour import scene as scene_lib
-from evorew.pour.batch import OBS_DIM, action_to_ctrl, initial_qpos, observe
+from evorew.pour.batch import initial_qpos, pour_liquid
 from evorew.pour.config import TaskConfig
+from evorew.pour.observation import observe
 from evorew.pour.scene import load_reading
+from evorew.pour.sim import COLLISION_FIELDS as _COLLISION_FIELDS
 
 
 class PourTask(composer.Task):
@@ -36,7 +40,8 @@ class PourTask(composer.Task):
         )
         self._layout = None
         self._geometry = None
-        self._target_q = None
+        self._command: actions.Command | None = None
+        self._pourer: liquid_lib.Pourer | None = None
         self._credit = np.zeros(1)
         self._steps = 0
         self.last: measure_lib.Measurement | None = None
@@ -52,13 +57,19 @@ class PourTask(composer.Task):
         return {"state": self._state}
 
     def action_spec(self, physics):
-        return specs.BoundedArray((7,), np.float64, -np.ones(7), np.ones(7), name="action")
+        a = actions.action_dim(self.config)
+        return specs.BoundedArray((a,), np.float64, -np.ones(a), np.ones(a), name="action")
 
     # -- helpers --------------------------------------------------------------------------------
     def _ensure_layout(self, physics) -> None:
         if self._layout is None:
             self._layout = scene_lib.make_layout(self._scene, physics, self.config)
             self._geometry = measure_lib.make_geometry(self.config, self._layout)
+            model = physics.model._model
+            self._collision = {k: getattr(model, k).copy() for k in _COLLISION_FIELDS}
+            if self.config.liquid == "stream":
+                liquid = liquid_lib.LiquidModel.from_config(self.config)
+                self._pourer = liquid_lib.Pourer(liquid, 1, self.config.control_dt)
 
     def _measure(self, physics) -> measure_lib.Measurement:
         lay, d = self._layout, physics.data
@@ -80,13 +91,21 @@ class PourTask(composer.Task):
         self._ensure_layout(physics)
         lay, d = self._layout, physics.data
         m = self.last if self.last is not None else self._measure(physics)
+        if self._command is None:  # observed before the first episode (e.g. for the spec)
+            self._command = actions.initial_command(d.qpos[lay.arm_qpos][None], self.config)
+        if self._pourer is not None:
+            fill = self._pourer.state.volume / self._pourer.model.volume0
+        else:
+            fill = m.counts[:, 0] / self.config.n_particles
         return observe(
             d.qpos[lay.arm_qpos][None],
             d.qvel[lay.arm_dof][None],
             d.site_xpos[lay.glass_site][None],
             d.site_xmat[lay.glass_site].reshape(1, 3, 3),
             m,
+            fill,
             np.array([self._steps]),
+            actions.command_observation(self._command, self.config),
             self.config,
             self._geometry,
         )[0]
@@ -97,23 +116,39 @@ class PourTask(composer.Task):
         model = physics.model._model
         rng = np.random.default_rng(random_state.randint(2**31))
         qpos = initial_qpos(model, self._layout, self.config, rng, mujoco.MjData(model))
+        lay = self._layout
+        for name, compiled in self._collision.items():  # the stream switched spheres on
+            getattr(model, name)[:] = compiled
         with physics.reset_context():
             physics.data.qpos[:] = qpos
             physics.data.qvel[:] = 0.0
-        self._target_q = qpos[self._layout.arm_qpos][None].copy()
+        self._command = actions.initial_command(qpos[lay.arm_qpos][None], self.config)
         self._credit = np.zeros(1)
         self._steps = 0
         physics.data.ctrl[:] = (
-            self._target_q[0] if self.config.action_mode == "joint_delta" else 0.0
+            self._command.target_q[0] if self.config.action_mode != "torque" else 0.0
         )
+        if self._pourer is not None:
+            self._pourer.reset(np.array([0]), physics.data.site_xpos[lay.glass_site][None])
         self.last = None
 
     def before_step(self, physics, action, random_state):
-        ctrl, self._target_q = action_to_ctrl(np.asarray(action)[None], self._target_q, self.config)
+        ctrl = actions.action_to_ctrl(
+            np.asarray(action)[None], self._command, self.config, self.config.control_dt
+        )
         physics.set_control(ctrl[0])
 
     def after_step(self, physics, random_state):
         self._steps += 1
+        if self._pourer is not None:
+            d, lay = physics.data, self._layout
+            pour_liquid(
+                _PhysicsArrays(physics),
+                lay,
+                self._pourer,
+                d.site_xpos[lay.glass_site][None].copy(),
+                d.site_xmat[lay.glass_site].reshape(1, 3, 3).copy(),
+            )
         self.last = self._measure(physics)
         self._credit = self.last.credit
 
@@ -128,12 +163,28 @@ class PourTask(composer.Task):
         return self._steps >= self.config.episode_steps
 
 
+class _PhysicsArrays:
+    """A dm_control physics seen as one simulation of :class:`~evorew.pour.sim.Simulator`'s
+    arrays (what :func:`~evorew.pour.batch.pour_liquid` reads and writes)."""
+
+    def __init__(self, physics):
+        self._model = physics.model._model
+        self.qpos = physics.data.qpos[None]  # views: writes reach the physics
+        self.qvel = physics.data.qvel[None]
+
+    def set_contacts(self, sims, geoms, bodies, contype: int, conaffinity: int) -> None:
+        m = self._model
+        m.geom_contype[geoms], m.geom_conaffinity[geoms] = contype, conaffinity
+        m.body_contype[bodies], m.body_conaffinity[bodies] = contype, conaffinity
+
+
 def load(
     config: TaskConfig | None = None,
     weights: reward_lib.RewardWeights | None = None,
     seed: int | None = None,
 ) -> composer.Environment:
-    """A dm_env environment of the pouring task (observation ``{"state": [OBS_DIM]}``)."""
+    """A dm_env environment of the pouring task (observation ``{"state": [obs_dim]}``,
+    ``evorew.pour.observation``)."""
     task = PourTask(config, weights)
     return composer.Environment(
         task,
@@ -143,4 +194,4 @@ def load(
     )
 
 
-__all__ = ["OBS_DIM", "PourTask", "load"]
+__all__ = ["PourTask", "load"]

@@ -1,11 +1,11 @@
 """Scripted reference behaviours: a skill zoo with the paper's behaviours, made on purpose.
 
 Each behaviour is a parameterised Cartesian script for the glass (position offset, tilt towards
-the container, shaking, sweeping, twisting) executed through :class:`~evorew.pour.control.GlassIK`
-and the joint servos (``action_mode="joint_delta"``). They are the ground truth for automatic
-labelling and a physics check of the task: base pour reaches the target with little spill, fast
-reaches it sooner than slow, rim pour lands liquid on the rim band, watering spreads liquid wide,
-no policy pours almost nothing.
+the container, shaking, sweeping, twisting) executed through differential IK
+(:func:`~evorew.pour.kinematics.ik_step`) and the joint servos (``action_mode="joint_delta"``).
+They are the ground truth for automatic labelling and a physics check of the task: base pour
+reaches the target with little spill, fast reaches it sooner than slow, rim pour lands liquid on
+the rim band, watering spreads liquid wide, no policy pours almost nothing.
 """
 
 from __future__ import annotations
@@ -14,11 +14,12 @@ import dataclasses
 
 import numpy as np
 
+from evorew.pour.actions import home_frame
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
-from evorew.pour.control import GlassIK, rot_axis, rot_z
 from evorew.pour.episode import EpisodeRecord
 from evorew.pour.evaluate import rollout
+from evorew.pour.kinematics import ik_step, rot_axis, rot_z
 
 BEHAVIOURS = ("base_pour", "fast_pour", "slow_pour", "rim_pour", "mixing", "watering", "no_policy")
 TRUE_LABEL = {
@@ -34,22 +35,22 @@ TRUE_LABEL = {
 #: Parameter ranges (uniform) per behaviour. Units: rad, rad/s, m, Hz, s.
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "base_pour": {
-        "omega": (0.9, 1.2),
-        "tilt": (1.6, 1.7),
-        "dx": (0.02, 0.035),
-        "stop": (0.7, 0.8),
+        "omega": (0.6, 0.8),
+        "tilt": (1.8, 1.9),
+        "dx": (0.0, 0.02),
+        "stop": (0.9, 1.0),
     },
     "fast_pour": {
         "omega": (2.0, 2.5),
-        "tilt": (1.7, 1.8),
-        "dx": (0.02, 0.035),
-        "stop": (0.45, 0.55),
+        "tilt": (1.9, 2.0),
+        "dx": (0.0, 0.02),
+        "stop": (0.75, 0.85),
     },
     "slow_pour": {
         "omega": (0.3, 0.4),
-        "tilt": (1.55, 1.65),
-        "dx": (0.02, 0.035),
-        "stop": (0.85, 0.95),
+        "tilt": (1.7, 1.8),
+        "dx": (0.0, 0.02),
+        "stop": (0.9, 1.0),
     },
     "rim_pour": {
         "omega": (0.6, 1.0),
@@ -76,10 +77,9 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
     },
     "no_policy": {"wander": (0.02, 0.06), "wander_hz": (0.2, 0.6), "tilt": (0.0, 0.35)},
 }
-#: Time constant (s) of the low-pass filter on the scale reading that the scripts watch; pours
-#: tilt back once it shows the script's ``stop`` share of the target (the stream in the air and
-#: the liquid still sliding out make up the rest).
-SCALE_FILTER = 0.1
+#: Pours tilt back once the liquid that has left the glass (the ``fill_left`` observation a
+#: policy sees too) is the script's ``stop`` share of the target; the stream still leaving
+#: while the glass turns back makes up the rest.
 #: Seconds to move the glass to its pouring offset before tilting.
 APPROACH = 0.6
 #: Tilt-back speed once the target is reached, rad/s (just inside the wrist's 2.61 rad/s limit).
@@ -103,20 +103,19 @@ class _Script:
     p: dict
     tilt_now: float = 0.0
     returning: bool = False
-    scale: float = 0.0
 
 
 def _pose(
     s: _Script,
     t: float,
-    fraction: float,
+    poured: float,
     dt: float,
     pos0: np.ndarray,
     mat0: np.ndarray,
     axis: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Desired glass pose of script ``s`` at time ``t`` given the scale's target fraction;
-    ``axis`` is the tipping axis (the flange axis at the start)."""
+    """Desired glass pose of script ``s`` at time ``t`` given the liquid poured out so far (in
+    units of the target); ``axis`` is the tipping axis (the flange axis at the start)."""
     p, b = s.p, s.behaviour
 
     def _tilt(angle: float) -> np.ndarray:
@@ -132,9 +131,8 @@ def _pose(
         tilt = p["tilt"] * np.sin(0.5 * w * t) ** 2
         return pos0 + off, _tilt(tilt) @ mat0
     off = np.array([p["dx"] * ramp, 0.0, 0.0])
-    s.scale += (fraction - s.scale) * min(1.0, dt / SCALE_FILTER)
     if t > APPROACH:
-        if "stop" in p and s.scale >= p["stop"]:
+        if "stop" in p and poured >= p["stop"]:
             s.returning = True
         rate = p["omega"] * dt
         s.tilt_now = (
@@ -171,21 +169,19 @@ def script_controller(behaviours: list[str], params: list[dict]):
     state: dict = {}
 
     def control(env: BatchEnv, obs: np.ndarray) -> np.ndarray:
-        if "ik" not in state:
-            ik = GlassIK(env.model, env.layout, env.num_envs)
-            ik.set(env.target_q)
-            axes = [ik.flange_axis(i) for i in range(env.num_envs)]
-            state.update(ik=ik, pose0=env.glass_pose(), axes=axes)
-        ik, (pos0, mat0), axes = state["ik"], state["pose0"], state["axes"]
+        if "pose0" not in state:
+            state.update(pose0=env.glass_pose(), axis=home_frame()[2])
+        (pos0, mat0), axis = state["pose0"], state["axis"]
         t = float(env.steps[0] + 1) * env.control_dt
-        targets = np.empty((env.num_envs, 7))
-        for i, s in enumerate(scripts):
-            pos, mat = _pose(
-                s, t, float(env.last.fraction[i]), env.control_dt, pos0[i], mat0[i], axes[i]
-            )
-            targets[i] = ik.solve(i, pos, mat)
-        env.set_joint_targets(targets)
-        return np.zeros((env.num_envs, 7))
+        poured = (1.0 - env.fill_left()) / env.config.target_fraction
+        poses = [
+            _pose(s, t, float(poured[i]), env.control_dt, pos0[i], mat0[i], axis)
+            for i, s in enumerate(scripts)
+        ]
+        pos = np.stack([p for p, _ in poses])
+        mat = np.stack([m for _, m in poses])
+        env.set_joint_targets(ik_step(env.target_q, pos, mat))
+        return np.zeros((env.num_envs, env.act_dim))
 
     return control
 

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from evorew.pour.batch import OBS_DIM, BatchEnv
+from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER
 
@@ -15,14 +15,14 @@ SHORT = TaskConfig(n_particles=8, episode_seconds=0.2)
 def test_protocol_shapes_and_autoreset():
     env = BatchEnv(3, seed=0, config=SHORT)
     obs = env.reset(1)
-    assert obs.shape == (3, OBS_DIM) and obs.dtype == np.float32
+    assert obs.shape == (3, env.obs_dim) and obs.dtype == np.float32
     for k in range(SHORT.episode_steps):
-        obs, terms, done, info = env.step(np.zeros((3, 7)))
+        obs, terms, done, info = env.step(np.zeros((3, env.act_dim)))
         assert terms.shape == (3, 3) and terms.dtype == np.float32
         assert {"poured_fraction", "spilled_fraction", "diverged"} <= set(info)
         assert done.all() == (k == SHORT.episode_steps - 1)
     # after the auto-reset the time fraction starts again at 0
-    np.testing.assert_allclose(obs[:, -1], 0.0)
+    np.testing.assert_allclose(obs[:, -1 - env.act_dim], 0.0)
     np.testing.assert_allclose(terms[:, 1], SHORT.episode_seconds)
 
 
@@ -30,7 +30,7 @@ def test_same_seed_same_trajectory():
     a, b = BatchEnv(2, seed=5, config=SHORT), BatchEnv(2, seed=5, config=SHORT)
     rng = np.random.default_rng(0)
     for _ in range(5):
-        act = rng.uniform(-1, 1, (2, 7))
+        act = rng.uniform(-1, 1, (2, a.act_dim))
         oa, ta, _, _ = a.step(act)
         ob, tb, _, _ = b.step(act)
         np.testing.assert_array_equal(oa, ob)
@@ -43,23 +43,36 @@ def test_batch_and_loop_backends_agree():
     a = BatchEnv(2, seed=3, config=SHORT, backend="batch")
     b = BatchEnv(2, seed=3, config=SHORT, backend="loop")
     for _ in range(4):
-        act = np.full((2, 7), 0.3)
+        act = np.full((2, a.act_dim), 0.3)
         np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+
+
+def test_backends_agree_while_the_stream_pours():
+    """Released spheres switch their contacts on per simulation; both backends do it alike."""
+    cfg = TaskConfig(n_particles=8, episode_seconds=0.6, init_tilt=1.5)
+    a = BatchEnv(2, seed=3, config=cfg, backend="batch")
+    b = BatchEnv(2, seed=3, config=cfg, backend="loop")
+    act = np.zeros((2, a.act_dim))
+    act[:, 3] = 0.5  # keep tilting
+    for _ in range(cfg.episode_steps - 1):
+        np.testing.assert_array_equal(a.step(act)[0], b.step(act)[0])
+        np.testing.assert_array_equal(a.particle_pos(), b.particle_pos())
+    assert a.pourer.state.active.sum() >= 2, "the test must pour"
 
 
 def test_bad_actions_are_rejected():
     env = BatchEnv(2, seed=0, config=SHORT)
     with pytest.raises(ValueError, match="shape"):
-        env.step(np.zeros((3, 7)))
+        env.step(np.zeros((3, env.act_dim)))
     with pytest.raises(ValueError, match="NaN"):
-        env.step(np.full((2, 7), np.nan))
+        env.step(np.full((2, env.act_dim), np.nan))
 
 
 def test_divergence_resets_only_that_simulation():
     env = BatchEnv(2, seed=0, config=SHORT)
-    env.step(np.zeros((2, 7)))
+    env.step(np.zeros((2, env.act_dim)))
     env.sim.qvel[1, :] = 1e30  # blow up simulation 1
-    obs, terms, done, info = env.step(np.zeros((2, 7)))
+    obs, terms, done, info = env.step(np.zeros((2, env.act_dim)))
     assert info["diverged"].tolist() == [False, True]
     assert done.tolist() == [False, True]
     assert np.isfinite(obs).all() and np.all(terms[1] == 0)
@@ -67,7 +80,7 @@ def test_divergence_resets_only_that_simulation():
 
 
 def test_scale_weighs_the_particles_in_the_container():
-    cfg = TaskConfig(n_particles=6)
+    cfg = TaskConfig(n_particles=6, liquid="particles")  # particles placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
     m0 = env.last
     assert abs(m0.mass[0]) < 1e-6, "an empty container reads zero after the tare"
@@ -80,7 +93,7 @@ def test_scale_weighs_the_particles_in_the_container():
     q[0, lay.particle_qpos] = pts
     env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
     for _ in range(40):
-        env.step(np.zeros((1, 7)))
+        env.step(np.zeros((1, env.act_dim)))
     assert env.last.counts[0, CONTAINER] == 6
     assert env.last.mass[0] == pytest.approx(6 * cfg.particle_mass, rel=0.02)
 
@@ -95,7 +108,7 @@ def test_joint_delta_moves_targets():
 
 @pytest.mark.slow
 def test_violent_random_torques_keep_particles_out_of_the_geometry():
-    cfg = TaskConfig(torque_scale=1.0, episode_seconds=4.0)
+    cfg = TaskConfig(action_mode="torque", torque_scale=1.0, episode_seconds=4.0)
     env = BatchEnv(4, seed=2, config=cfg, autoreset=False)
     rng = np.random.default_rng(0)
     for _ in range(cfg.episode_steps):
@@ -111,7 +124,7 @@ def test_violent_random_torques_keep_particles_out_of_the_geometry():
 def test_records_note_joint_velocity_limit_violations():
     from evorew.pour.evaluate import evaluate
 
-    cfg = TaskConfig(n_particles=4, episode_seconds=1.0, torque_scale=1.0)
+    cfg = TaskConfig(n_particles=4, episode_seconds=1.0, action_mode="torque", torque_scale=1.0)
     calm = evaluate(lambda obs: np.zeros((len(obs), 7)), 1, seed=0, config=cfg)[0]
     wild = evaluate(lambda obs: np.ones((len(obs), 7)), 1, seed=0, config=cfg)[0]
     assert not any("velocity limit" in w for w in calm.warnings)

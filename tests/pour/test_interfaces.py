@@ -21,12 +21,24 @@ class TestDmEnv(test_utils.EnvironmentTestMixin, unittest.TestCase):
 def test_dm_env_reward_is_the_paper_formula():
     env = task.load(SMALL, seed=1)
     env.reset()
-    ts = env.step(np.full(7, 0.5))
+    ts = env.step(np.full(env.action_spec().shape, 0.5))
     m = env.task.last
     w = env.task.weights
     want = np.exp(-m.time[0] / w.w_t) * w.w_a * m.accuracy[0] - w.w_e * m.effort[0]
     assert ts.reward == pytest.approx(want)
     assert m.effort[0] > 0
+
+
+def test_dm_env_pours_a_stream_that_lands():
+    """The dm_env task runs the same liquid as the batched env: tipped, the glass releases
+    spheres, and they collide (they end above the floor, not fallen through it)."""
+    env = task.load(TaskConfig(n_particles=6, episode_seconds=2.0, init_tilt=1.5), seed=0)
+    ts = env.reset()
+    while not ts.last():
+        ts = env.step(np.full(env.action_spec().shape, 0.3))
+    m, pos = env.task.last, env.physics.data.qpos[env.task._layout.particle_qpos]
+    assert m.counts[0, 0] < 6, "the tipped glass must pour"
+    assert (pos[:, 2] > 0.0).all(), "released spheres must collide with the world"
 
 
 def test_gymnasium_env_passes_check_env():
@@ -50,4 +62,4 @@ def test_gymnasium_registration():
 
     register()
     env = gym.make(ENV_ID, config=SMALL)
-    assert env.observation_space.shape == (26,)
+    assert env.observation_space.shape == (26 + 6,)  # the base layout and the glass command

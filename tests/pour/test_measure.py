@@ -20,6 +20,7 @@ def geometry(**kw):
         particle_mass=0.01,
         n_particles=4,
         target_mass=0.02,
+        effort_scale=0.02 / 0.1**2,  # 50 Hz, reference 10 % of the limits
         tare=3.0,
         overfill_penalty=1.0,
     )
@@ -78,7 +79,7 @@ def test_accuracy_telescopes_to_the_credited_fraction():
     assert m.mass[0] == pytest.approx(0.026)
 
 
-def test_effort_is_mean_squared_normalised_torque():
+def test_effort_is_the_squared_torque_over_the_reference_integrated_over_the_step():
     g = geometry()
     tau = np.array([[1.0, -1.0, 0.5, 0, 0, 0, 0]])
     m = M.measure(
@@ -91,15 +92,16 @@ def test_effort_is_mean_squared_normalised_torque():
         np.zeros(1),
         g,
     )
-    assert m.effort[0] == pytest.approx((1 + 1 + 0.25) / 7)
+    # torques over their limits (1, -1, 0.5) are 10, -10, 5 reference torques; for 0.02 s
+    assert m.effort[0] == pytest.approx(0.02 * (100 + 100 + 25) / 7)
     np.testing.assert_array_equal(m.terms().shape, (1, 3))
 
 
 def test_roll_pitch_yaw_stays_continuous_past_upside_down():
-    from evorew.pour.control import rot_x
     from evorew.pour.evaluate import continuous_rpy, rpy_from_mat
+    from evorew.pour.kinematics import rot_x
 
     angles = np.linspace(0, 1.5 * np.pi, 200)  # tip about x by 270 degrees
-    rpy = continuous_rpy(rpy_from_mat(np.stack([rot_x(a) for a in angles])))
+    rpy = continuous_rpy(rpy_from_mat(rot_x(angles)))
     np.testing.assert_allclose(rpy[:, 0], angles, atol=1e-6)
     np.testing.assert_allclose(rpy[:, 1:], 0.0, atol=1e-6)

@@ -7,15 +7,13 @@ import pytest
 
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
-from evorew.pour.control import GlassIK
+from evorew.pour.kinematics import ik_step
 
 
 @pytest.mark.slow
 def test_glass_pressing_on_the_container_reads_zero():
     cfg = dataclasses.replace(TaskConfig(n_particles=4), action_mode="joint_delta")
     env = BatchEnv(1, seed=0, config=cfg)
-    ik = GlassIK(env.model, env.layout, 1)
-    ik.set(env.target_q)
     pos0, mat0 = env.glass_pose()
     c = env.geometry.container_centre
     # push the glass bottom down onto the container's near wall, 3 cm below its rim
@@ -24,8 +22,8 @@ def test_glass_pressing_on_the_container_reads_zero():
     readings, forces = [], []
     for k in range(150):
         target = pos0[0] + min(1.0, k / 60) * (goal - pos0[0])
-        env.set_joint_targets(ik.solve(0, target, mat0[0])[None])
-        env.step(np.zeros((1, 7)))
+        env.set_joint_targets(ik_step(env.target_q, target[None], mat0))
+        env.step(np.zeros((1, env.act_dim)))
         readings.append(env.last.scale_force[0])
         forces.append(env.sim.sensordata[0, env.layout.glass_contact_adr + 2])
     assert min(forces) < -5.0, "the glass must really press on the container in this test"
@@ -33,7 +31,7 @@ def test_glass_pressing_on_the_container_reads_zero():
 
 
 def test_a_particle_stuck_inside_the_pan_still_weighs_what_it_weighs():
-    cfg = TaskConfig(n_particles=2)
+    cfg = TaskConfig(n_particles=2, liquid="particles")  # a particle placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
     c, lay = env.geometry.container_centre, env.layout
     q = env.sim.qpos.copy()
@@ -41,7 +39,7 @@ def test_a_particle_stuck_inside_the_pan_still_weighs_what_it_weighs():
     q[0, lay.particle_qpos[0]] = c + np.array([0.01, 0.01, -0.02])
     env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
     for _ in range(50):
-        env.step(np.zeros((1, 7)))
+        env.step(np.zeros((1, env.act_dim)))
     assert env.last.mass[0] == pytest.approx(cfg.particle_mass, abs=0.3 * cfg.particle_mass)
 
 
@@ -49,7 +47,7 @@ def test_a_particle_stuck_inside_the_pan_still_weighs_what_it_weighs():
 def test_flailing_arms_never_make_the_scale_read_below_empty():
     """Spilled particles around the container (at the seam with the table, under the glass, in
     the walls) must never push the scale pan up: a negative mass would be a reward artefact."""
-    cfg = TaskConfig(torque_scale=0.1, episode_seconds=3.0)
+    cfg = TaskConfig(action_mode="torque", torque_scale=0.1, episode_seconds=3.0)
     env = BatchEnv(16, seed=2, config=cfg, autoreset=False)
     rng = np.random.default_rng(1)
     consts = rng.uniform(-1, 1, (16, 7))

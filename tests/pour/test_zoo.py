@@ -3,15 +3,9 @@
 import numpy as np
 import pytest
 
+from evorew.behaviour.rubric import checks
 from evorew.pour import zoo
-from evorew.pour.episode import CONTAINER, GLASS, RIM, SPILLED
-
-
-def time_to_target(rec):
-    frac = rec.scale_mass / rec.target_mass
-    # a sustained crossing: the last time the reading rose through 95 % of the target
-    above = frac >= 0.95
-    return float(rec.time[np.argmax(above)]) if above.any() else np.inf
+from evorew.pour.episode import CONTAINER, GLASS, RIM
 
 
 @pytest.fixture(scope="module")
@@ -27,18 +21,24 @@ def final(rec, cls):
 
 
 @pytest.mark.slow
-def test_base_pour_reaches_the_target_with_little_spill(zoo_eps):
-    for r in zoo_eps["base_pour"]:
-        assert r.scale_mass[-1] >= 0.8 * r.target_mass
-        assert final(r, SPILLED) + final(r, RIM) <= 0.15
+@pytest.mark.parametrize("behaviour", ["base_pour", "fast_pour", "slow_pour"])
+def test_pours_stop_at_the_target_with_little_spill(zoo_eps, behaviour):
+    for r in zoo_eps[behaviour]:
+        c = checks(r)
+        assert 0.8 <= c["container_x"] <= 1.25, "a pour stops within 0.8-1.25 x the target"
+        assert c["spill"] <= 0.15
+        assert c["stopped"] and c["at_rest"]
         assert not r.warnings
 
 
 @pytest.mark.slow
-def test_fast_pour_is_clearly_sooner_than_slow(zoo_eps):
-    fast = max(time_to_target(r) for r in zoo_eps["fast_pour"])
-    slow = min(time_to_target(r) for r in zoo_eps["slow_pour"])
+def test_fast_pour_is_clearly_sooner_than_slow_and_streams_shorter(zoo_eps):
+    fast = max(r.time_to_target for r in zoo_eps["fast_pour"])
+    slow = min(r.time_to_target for r in zoo_eps["slow_pour"])
     assert np.isfinite(slow) and fast < 0.5 * slow
+    stream = {b: np.mean([checks(r)["stream_s"] for r in zoo_eps[b]]) for b in zoo_eps}
+    assert stream["fast_pour"] < stream["base_pour"] < stream["slow_pour"]
+    assert stream["slow_pour"] >= 1.0, "a slow pour is a stream of seconds, not an avalanche"
 
 
 @pytest.mark.slow

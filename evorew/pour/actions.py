@@ -1,0 +1,135 @@
+"""Action modes: how a policy's action in [-1, 1]^A becomes actuator controls.
+
+* ``glass_pose`` (A = 6, the default): the action is a pose of the glass relative to its home
+  pose: an offset of its centre (x, y, z), the tilt towards the container, a turn about the
+  vertical (yaw) and a sideways roll. A first-order filter (``pose_filter_s``) smooths the
+  asked-for pose, and the commanded pose follows it at most at
+  :attr:`~evorew.pour.config.TaskConfig.pose_speed` and ``pose_turn_rate`` (so that per-step
+  exploration noise neither flings nor jitters the glass), differential IK turns it into joint
+  targets (:func:`evorew.pour.kinematics.ik_step`) and the joint servos track them. The effort
+  term still reads the joint torques.
+* ``torque`` (A = 7): joint torques over ``torque_scale`` of their limits, on top of gravity
+  compensation (the paper's choice).
+* ``joint_delta`` (A = 7): changes of the joint servos' targets.
+
+The controller's state (joint targets and the commanded pose) is a :class:`Command`, advanced
+by :func:`action_to_ctrl` for a batch of simulations; the batched env and the dm_env task share
+it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+
+from evorew.pour import kinematics, robot
+from evorew.pour.config import TaskConfig
+
+#: Components of the ``glass_pose`` command, in action order.
+POSE_COMPONENTS = ("x", "y", "z", "tilt", "yaw", "side")
+
+
+def action_dim(config: TaskConfig) -> int:
+    """Size of the action vector of ``config.action_mode``."""
+    return len(POSE_COMPONENTS) if config.action_mode == "glass_pose" else 7
+
+
+@dataclasses.dataclass
+class Command:
+    """The controller's state for N simulations.
+
+    Attributes:
+      target_q: [N, 7] joint targets of the servos (``joint_delta``, ``glass_pose``).
+      pose: [N, 6] commanded glass pose in :data:`POSE_COMPONENTS` order (``glass_pose``): the
+        centre's offset from home (m), tilt, yaw and side roll (rad).
+      goal: [N, 6] the low-pass filtered pose the actions ask for, which ``pose`` follows at the
+        rate limits (``glass_pose``).
+      last: [N, A] the last action, clipped to [-1, 1].
+    """
+
+    target_q: np.ndarray
+    pose: np.ndarray
+    goal: np.ndarray
+    last: np.ndarray
+
+
+@functools.lru_cache(maxsize=1)
+def home_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The glass at the home pose: centre [3], orientation [3, 3], the tipping axis [3] (joint
+    7's axis: turning about it by a negative angle tips the glass towards the container) and
+    the side axis [3] (horizontal, perpendicular to the tipping axis)."""
+    pos, mat = kinematics.glass_pose(robot.Q_HOME[None])
+    q = robot.Q_HOME.copy()
+    q[6] += 1e-4
+    _, mat2 = kinematics.glass_pose(q[None])
+    tip = kinematics.rotation_error(mat2, mat)[0]
+    tip /= np.linalg.norm(tip)
+    side = np.cross([0.0, 0.0, 1.0], tip)
+    side /= np.linalg.norm(side)
+    return pos[0], mat[0], tip, side
+
+
+def pose_target(pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Glass centre [N, 3] and orientation [N, 3, 3] of commanded poses [N, 6]."""
+    pos0, mat0, tip, side = home_frame()
+    rot = (
+        kinematics.rot_z(pose[:, 4])
+        @ kinematics.rot_axis(side, pose[:, 5])
+        @ kinematics.rot_axis(tip, -pose[:, 3])
+        @ mat0
+    )
+    return pos0 + pose[:, :3], rot
+
+
+def pose_limits(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds [6] of the commanded pose (the action's -1 and +1)."""
+    px, py, pz = config.pose_position_range
+    t0, t1 = config.pose_tilt_range
+    turn = config.pose_turn_range
+    return np.array([-px, -py, -pz, t0, -turn, -turn]), np.array([px, py, pz, t1, turn, turn])
+
+
+def initial_command(q: np.ndarray, config: TaskConfig) -> Command:
+    """The command at an episode start from joint angles ``q`` [N, 7]: hold still there."""
+    pose = np.zeros((len(q), 6))
+    pose[:, 3] = config.init_tilt
+    last = np.zeros((len(q), action_dim(config)))
+    return Command(np.array(q, dtype=np.float64), pose, pose.copy(), last)
+
+
+def command_observation(command: Command, config: TaskConfig) -> np.ndarray:
+    """[N, A] the controller's state scaled to about [-1, 1], for the observation (the rate
+    limiter and the filter make it hidden state): the commanded pose (``glass_pose``), the
+    joint targets (``joint_delta``) or the last action (``torque``)."""
+    if config.action_mode == "glass_pose":
+        lo, hi = pose_limits(config)
+        return (command.pose - (lo + hi) / 2) / ((hi - lo) / 2)
+    if config.action_mode == "joint_delta":
+        return (command.target_q - robot.Q_MID) / robot.Q_HALF
+    return command.last
+
+
+def action_to_ctrl(
+    action: np.ndarray, command: Command, config: TaskConfig, dt: float
+) -> np.ndarray:
+    """Actuator controls [N, 7] for actions [N, A] in [-1, 1]; advances ``command`` in place
+    (``dt``: the control period, for the ``glass_pose`` rate limits)."""
+    action = np.clip(action, -1.0, 1.0)
+    command.last = action
+    if config.action_mode == "torque":
+        return action * config.torque_scale
+    if config.action_mode == "joint_delta":
+        command.target_q = np.clip(
+            command.target_q + action * config.joint_delta_max, robot.Q_MIN, robot.Q_MAX
+        )
+        return command.target_q
+    lo, hi = pose_limits(config)
+    wanted = lo + (action + 1.0) * 0.5 * (hi - lo)
+    alpha = 1.0 if config.pose_filter_s <= 0 else min(1.0, dt / config.pose_filter_s)
+    command.goal = command.goal + alpha * (wanted - command.goal)
+    rate = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt
+    command.pose = command.pose + np.clip(command.goal - command.pose, -rate, rate)
+    command.target_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
+    return command.target_q

@@ -1,0 +1,339 @@
+"""The liquid: a volume in the glass that pours over the lip as a stream of particles.
+
+A glass of 24 contact spheres does not pour like a liquid: a layer of spheres is a third of the
+glass, so once the top layer clears the lip it all leaves at once (0.3-0.5 s from the first
+particle out to the target in the container, whatever the tilt rate; BENCHMARKS.md). Real
+liquid is metered by the head over the lip, a fraction of a particle's size. This module
+models the liquid *in the glass* as a volume and lets the particles take over once they leave:
+
+* **Free surface.** The glass holds a volume ``V`` whose surface is flat and perpendicular to
+  the effective gravity ``g - a`` (``a``: the glass's acceleration, so shaking sloshes the
+  stream). Its level ``c`` along the up direction ``n`` (glass frame) solves
+  ``vol{x in glass : n . x <= c} = V`` (closed form for a box cut by a plane; bisection in c).
+* **Outflow over the lip** (sharp-crested weir): where the surface stands a head ``h`` above the
+  rim, liquid leaves at ``q = (2/3) Cd sqrt(2 g) h^(3/2)`` per metre of rim; the rate ``Q`` is its
+  integral over the rim, capped by the orifice flow of the whole mouth ``Cd A sqrt(2 g h_max)``.
+  So the rate grows with the tilt, a held tilt pours until the surface reaches the lip and then
+  stops, and tipping back stops the flow at once.
+* **The stream is particles.** Every particle's worth of outflow turns one of the liquid's
+  spheres into a physical body just past the deepest point of the lip, moving with the glass
+  plus the stream's speed ``sqrt(g h)``. From then on it is ordinary MuJoCo contact physics: it
+  falls, lands in the container (the scale weighs it), on the rim, or beside it.
+* **Ghosts.** Spheres still in the glass have no contacts (per-simulation ``contype`` 0) and are
+  placed every control step in the lowest slots of a lattice inside the glass (lowest along
+  ``-n``), so records, renderings and the outcome classes show the liquid where it is.
+
+Everything here is numpy, vectorised over ``N`` simulations, and deterministic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from evorew.pour import props
+
+#: Density of the liquid, kg / m^3 (water; the volume follows from ``liquid_mass``).
+DENSITY = 1000.0
+GRAVITY = np.array([0.0, 0.0, -9.81])
+#: Rim samples per edge of the square mouth for the outflow integral.
+RIM_SAMPLES = 16
+#: Gap between a new stream particle and the lip / other particles, m.
+SPAWN_GAP = 0.001
+#: Most stream particles released per simulation and control step (they are placed at separate
+#: points along the lip; a backlog waits for the next step).
+MAX_SPAWN = 3
+#: Time constant of the low-pass filter on the glass acceleration (finite differences of the
+#: glass position are noisy at the control rate), s.
+ACCEL_FILTER = 0.05
+#: The effective gravity never drops below this share of g (a glass in free fall would
+#: otherwise give an undefined surface).
+MIN_GRAVITY_SHARE = 0.2
+#: Corners of the unit box and their inclusion-exclusion signs (for the volume under a plane).
+_CORNERS = np.array(list(np.ndindex(2, 2, 2)), dtype=float)
+_SIGNS = (-1.0) ** _CORNERS.sum(-1)
+
+
+@dataclasses.dataclass(frozen=True)
+class LiquidModel:
+    """Constants of the liquid model for one task configuration (SI units).
+
+    Attributes:
+      half, half_height: inner half-width and half-height of the glass (its frame: z the axis,
+        origin the centre, mouth at z = +half_height).
+      wall: glass wall thickness.
+      radius, n_particles: the spheres.
+      volume0: the liquid's volume at the start.
+      discharge: weir discharge coefficient ``Cd`` (0.6 for water over a sharp lip; smaller is a
+        more viscous liquid).
+    """
+
+    half: float
+    half_height: float
+    wall: float
+    radius: float
+    n_particles: int
+    volume0: float
+    discharge: float
+
+    @classmethod
+    def from_config(cls, config) -> LiquidModel:
+        """The model for a :class:`~evorew.pour.config.TaskConfig`."""
+        return cls(
+            half=props.GLASS_INNER_HALF,
+            half_height=props.GLASS_INNER_HALF_HEIGHT,
+            wall=props.GLASS_WALL,
+            radius=config.particle_radius,
+            n_particles=config.n_particles,
+            volume0=config.liquid_mass / DENSITY,
+            discharge=config.discharge_coefficient,
+        )
+
+    def __post_init__(self) -> None:
+        box = (2 * self.half) ** 2 * 2 * self.half_height
+        if not 0 < self.volume0 < box:
+            raise ValueError(
+                f"the liquid ({self.volume0 * 1e6:.0f} mL) must fit in the glass "
+                f"({box * 1e6:.0f} mL); lower liquid_mass"
+            )
+
+    # -- geometry -------------------------------------------------------------------------------
+    @property
+    def extents(self) -> np.ndarray:
+        """[3] full inner size of the glass."""
+        return np.array([2 * self.half, 2 * self.half, 2 * self.half_height])
+
+    @property
+    def particle_volume(self) -> float:
+        return self.volume0 / self.n_particles
+
+    def rim(self) -> tuple[np.ndarray, float]:
+        """Sample points [R, 3] along the mouth's rim (glass frame) and the rim length per point."""
+        a, k = self.half, RIM_SAMPLES
+        s = (np.arange(k) + 0.5) / k * 2 * a - a
+        side, top = np.full(k, a), np.full(k, self.half_height)
+        edges = [(s, side), (s, -side), (side, s), (-side, s)]
+        return np.concatenate([np.stack([x, y, top], -1) for x, y in edges]), 2 * a / k
+
+    def slots(self) -> np.ndarray:
+        """[S, 3] lattice points inside the glass (glass frame) for the particles still in it,
+        S >= n_particles; the spacing shrinks below a diameter only if the glass is too small."""
+        r, a, h = self.radius, self.half, self.half_height
+        spacing = 2 * r + 0.0005
+        while True:
+            per_row = max(1, int((2 * a - 2 * r) // spacing) + 1)
+            layers = max(1, int((2 * h - 2 * r) // spacing) + 1)
+            if per_row * per_row * layers >= self.n_particles:
+                break
+            spacing *= 0.9
+        xy = (np.arange(per_row) - (per_row - 1) / 2) * spacing
+        z = -h + r + np.arange(layers) * spacing
+        gx, gy, gz = np.meshgrid(xy, xy, z, indexing="ij")
+        return np.stack([gx.ravel(), gy.ravel(), gz.ravel()], -1)
+
+    # -- the free surface -----------------------------------------------------------------------
+    def volume_below(
+        self, up: np.ndarray, level: np.ndarray, with_area: bool = False
+    ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+        """Volume [N] of the glass interior below the plane ``up . x = level`` (and, with
+        ``with_area``, the plane's cross-section area [N] inside the glass, dV / dlevel).
+
+        ``up``: [N, 3] unit vectors in the glass frame. Closed form for a box cut by a plane
+        (inclusion-exclusion over the box's eight corners), exact up to a 1e-4 floor on the
+        normal's components.
+        """
+        m = np.maximum(np.abs(up), 1e-4) * self.extents  # [N, 3] the plane in unit-box terms
+        shifted = level + m.sum(-1) / 2
+        depth = np.maximum(shifted[:, None] - m @ _CORNERS.T, 0.0)  # [N, 8]
+        prod = m.prod(-1)
+        vol = (depth**3 @ _SIGNS) / (6.0 * prod) * self.extents.prod()
+        if not with_area:
+            return vol
+        return vol, (depth**2 @ _SIGNS) / (2.0 * prod) * self.extents.prod()
+
+    def level(self, up: np.ndarray, volume: np.ndarray, iters: int = 12) -> np.ndarray:
+        """Level [N] of the free surface along ``up`` [N, 3] (glass frame) for volumes [N].
+
+        Safeguarded Newton on the closed-form volume (bisection whenever a Newton step leaves
+        the bracket); 12 iterations reach well under a micrometre.
+        """
+        hi = (np.abs(up) * self.extents / 2).sum(-1)
+        lo = -hi
+        c = lo + (hi - lo) * volume / self.extents.prod()
+        for _ in range(iters):
+            v, area = self.volume_below(up, c, with_area=True)
+            low = v < volume
+            lo, hi = np.where(low, c, lo), np.where(low, hi, c)
+            step = c - (v - volume) / np.maximum(area, 1e-12)
+            c = np.where((step >= lo) & (step <= hi), step, 0.5 * (lo + hi))
+        return c
+
+    def outflow(
+        self, up: np.ndarray, g: np.ndarray, volume: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Outflow rate [N] (m^3/s) and the head over every rim sample [N, R] (m, >= 0).
+
+        ``up``: [N, 3] glass-frame up direction; ``g``: [N] effective gravity, m/s^2.
+        """
+        rim, ds = self.rim()
+        level = self.level(up, volume)
+        head = np.maximum(level[:, None] - up @ rim.T, 0.0)
+        weir = (2.0 / 3.0) * self.discharge * np.sqrt(2.0 * g) * (head**1.5).sum(-1) * ds
+        orifice = self.discharge * (2 * self.half) ** 2 * np.sqrt(2.0 * g * head.max(-1))
+        rate = np.where(volume > 0, np.minimum(weir, orifice), 0.0)
+        return rate, head
+
+
+@dataclasses.dataclass
+class LiquidState:
+    """Per-simulation state of the liquid (arrays over ``N``; mutated by :class:`Pourer`).
+
+    Attributes:
+      volume: [N] liquid still in the glass, m^3.
+      active: [N, P] bool, spheres that have left the glass (physical bodies).
+      prev_pos, vel, acc: [N, 3] the glass centre's last position, velocity and filtered
+        acceleration (finite differences at the control rate).
+      rate: [N] the last outflow rate, m^3/s.
+    """
+
+    volume: np.ndarray
+    active: np.ndarray
+    prev_pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    rate: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int, p: int) -> LiquidState:
+        z3 = np.zeros((n, 3))
+        return cls(np.zeros(n), np.zeros((n, p), bool), z3, z3.copy(), z3.copy(), np.zeros(n))
+
+
+@dataclasses.dataclass(frozen=True)
+class Release:
+    """Spheres to turn into physical stream particles this step (``K`` of them)."""
+
+    sim: np.ndarray  # [K] simulation index
+    particle: np.ndarray  # [K] particle index
+    pos: np.ndarray  # [K, 3] world position
+    vel: np.ndarray  # [K, 3] world velocity
+
+
+class Pourer:
+    """Advances the liquid of ``N`` simulations by one control step at a time.
+
+    The caller (the batched env or the dm_env task) owns the physics; per control step it calls
+    :meth:`step` with the glass pose and particle positions and applies what comes back: the
+    released spheres get contacts, positions and velocities; the ghosts get positions.
+    """
+
+    def __init__(self, model: LiquidModel, n: int, dt: float):
+        self.model, self.dt = model, dt
+        self.state = LiquidState.empty(n, model.n_particles)
+        self._rim, _ = model.rim()
+        self._slots = model.slots()
+
+    def reset(self, ids: np.ndarray, glass_pos: np.ndarray) -> None:
+        """Full glasses for simulations ``ids`` whose glass centres are at ``glass_pos`` [K, 3]."""
+        s = self.state
+        s.volume[ids] = self.model.volume0
+        s.active[ids] = False
+        s.prev_pos[ids] = glass_pos
+        s.vel[ids] = 0.0
+        s.acc[ids] = 0.0
+        s.rate[ids] = 0.0
+
+    def ghost_positions(self, glass_pos: np.ndarray, glass_mat: np.ndarray) -> np.ndarray:
+        """[N, P, 3] world positions for every sphere as if it were in the glass: the inactive
+        ones, in index order, take the slots lowest along gravity (the others get slot 0)."""
+        s = self.state
+        up_local = np.einsum("nji,j->ni", glass_mat, -GRAVITY / np.linalg.norm(GRAVITY))
+        order = np.argsort(self._slots @ up_local.T, axis=0, kind="stable").T  # [N, S]
+        ghosts = ~s.active
+        rank = np.clip(np.cumsum(ghosts, axis=1) - 1, 0, None)
+        slot = np.take_along_axis(order, rank, axis=1)  # [N, P]
+        local = self._slots[slot]  # [N, P, 3]
+        return glass_pos[:, None, :] + np.einsum("nij,npj->npi", glass_mat, local)
+
+    def step(
+        self, glass_pos: np.ndarray, glass_mat: np.ndarray, particle_pos: np.ndarray
+    ) -> Release:
+        """Advance one control step.
+
+        Args:
+          glass_pos: [N, 3] glass centre; glass_mat: [N, 3, 3] orientation (columns: axes).
+          particle_pos: [N, P, 3] current particle positions (to keep new ones apart).
+        Returns:
+          the spheres to release; :attr:`state` holds the new volumes and ``active`` flags.
+        """
+        m, s, dt = self.model, self.state, self.dt
+        vel = (glass_pos - s.prev_pos) / dt
+        acc = (vel - s.vel) / dt
+        s.acc += (acc - s.acc) * min(1.0, dt / ACCEL_FILTER)
+        s.vel, s.prev_pos = vel, glass_pos.copy()
+        g_eff = GRAVITY - s.acc
+        g_mag = np.linalg.norm(g_eff, axis=-1)
+        floor = MIN_GRAVITY_SHARE * np.linalg.norm(GRAVITY)
+        g_eff = np.where((g_mag < floor)[:, None], GRAVITY, g_eff)
+        g_mag = np.maximum(g_mag, floor)
+        up_world = -g_eff / g_mag[:, None]
+        up = np.einsum("nji,nj->ni", glass_mat, up_world)
+        rate, head = m.outflow(up, g_mag, s.volume)
+        s.rate = rate
+        s.volume = np.maximum(s.volume - rate * dt, 0.0)
+        poured = m.volume0 - s.volume
+        due = np.clip(np.floor(poured / m.particle_volume + 0.5).astype(int), 0, m.n_particles)
+        owed = due - s.active.sum(-1)
+        return self._release(
+            np.flatnonzero(owed > 0),
+            owed,
+            head,
+            glass_pos,
+            glass_mat,
+            up_world,
+            g_mag,
+            particle_pos,
+        )
+
+    def _release(self, sims, owed, head, glass_pos, glass_mat, up_world, g_mag, particle_pos):
+        m, s = self.model, self.state
+        out_sim, out_p, out_pos, out_vel = [], [], [], []
+        clear = 2 * m.radius + SPAWN_GAP
+        lift = np.array([0.0, 0.0, m.radius + SPAWN_GAP])
+        for i in sims:
+            wet = np.flatnonzero(head[i] > 0)
+            if len(wet) == 0:  # owed from rounding while nothing flows: wait for the flow
+                continue
+            # the stream's speed over the lip ~ sqrt(g h) at the mean head, leaving along the
+            # mouth's axis with any upward part removed
+            h_mean = float((head[i, wet] ** 2.5).sum() / (head[i, wet] ** 1.5).sum())
+            axis = glass_mat[i][:, 2]
+            axis = axis - max(0.0, float(axis @ up_world[i])) * up_world[i]
+            norm = np.linalg.norm(axis)
+            direction = axis / norm if norm > 1e-6 else np.zeros(3)
+            v = s.vel[i] + np.sqrt(g_mag[i] * h_mean) * direction
+            others = particle_pos[i][s.active[i]]
+            picked: list[np.ndarray] = []
+            for k in wet[np.argsort(-head[i, wet], kind="stable")]:
+                if len(picked) >= min(owed[i], MAX_SPAWN):
+                    break
+                p = glass_pos[i] + glass_mat[i] @ (self._rim[k] + lift)
+                near = [*picked, *others]
+                if near and np.min(np.linalg.norm(np.asarray(near) - p, axis=-1)) < clear:
+                    continue
+                picked.append(p)
+            ghosts = np.flatnonzero(~s.active[i])[::-1]  # the top of the liquid leaves first
+            for p, j in zip(picked, ghosts):
+                s.active[i, j] = True
+                out_sim.append(i)
+                out_p.append(j)
+                out_pos.append(p)
+                out_vel.append(v)
+        k = len(out_sim)
+        return Release(
+            sim=np.asarray(out_sim, int),
+            particle=np.asarray(out_p, int),
+            pos=np.asarray(out_pos, float).reshape(k, 3),
+            vel=np.asarray(out_vel, float).reshape(k, 3),
+        )
