@@ -128,8 +128,9 @@ def main() -> None:
         progress=False,
     )
     train_s = time.perf_counter() - t0
-    if args.save:
-        res.checkpoints[0].save(args.save)
+    if args.save:  # the task travels with the policy, so users of the file can check it
+        ck = res.checkpoints[0]
+        dataclasses.replace(ck, meta={**ck.meta, "task": to_dict(task)}).save(args.save)
     recs = evaluate(res.checkpoints[0].policy(), EVAL_EPISODES, EVAL_SEED, task, "policy:baseline")
     ok, rows, summary = bar(recs)
     print_evaluation(rows, summary, ok)

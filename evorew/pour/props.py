@@ -199,20 +199,43 @@ class ScaleContainer(composer.Entity):
         )
         h = CONTAINER_WALL_HEIGHT / 2
         inner_floor = self.floor_height()
+        # Frictionless, like a wet smooth container: liquid slides off its walls.
+        collide = dict(contype=CONTAINER_CONTYPE, conaffinity=CONTAINER_CONAFFINITY, condim=1)
+        rgba = (0.85, 0.55, 0.3, 1)
         _open_box(
             pan,
             CONTAINER_INNER_HALF,
             h,
             CONTAINER_WALL / 2,
             (inner_floor + SKIRT) / 2,
-            (0.85, 0.55, 0.3, 1),
+            rgba,
             origin=(0.0, 0.0, inner_floor + h),
-            contype=CONTAINER_CONTYPE,
-            conaffinity=CONTAINER_CONAFFINITY,
-            condim=3,
-            friction=[0.8, 0.005, 0.0001],
             mass=CONTAINER_MASS / 5,
+            **collide,
         )
+        # A rounded lip on every wall: a particle landing on the rim rolls off, in or out, as
+        # liquid does; on the flat 6 mm top of a box wall it would rest and weigh on the scale.
+        c, top, r = (
+            CONTAINER_INNER_HALF + CONTAINER_WALL / 2,
+            inner_floor + 2 * h,
+            CONTAINER_WALL / 2,
+        )
+        for name, (x0, y0, x1, y1) in {
+            "lip_px": (c, -c, c, c),
+            "lip_nx": (-c, -c, -c, c),
+            "lip_py": (-c, c, c, c),
+            "lip_ny": (-c, -c, c, -c),
+        }.items():
+            pan.add(
+                "geom",
+                name=name,
+                type="capsule",
+                size=[r],
+                fromto=[x0, y0, top, x1, y1, top],
+                rgba=rgba,
+                mass=0.001,
+                **collide,
+            )
         self._site = pan.add("site", name="load", pos=[0, 0, 0], size=[0.005])
         self._sensor = root.sensor.add("force", name="load", site=self._site)
         self._container = pan

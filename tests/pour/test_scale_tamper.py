@@ -7,6 +7,7 @@ import pytest
 
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
+from evorew.pour.episode import CONTAINER
 from evorew.pour.kinematics import ik_step
 
 
@@ -57,3 +58,29 @@ def test_flailing_arms_never_make_the_scale_read_below_empty():
         lowest = min(lowest, float(env.last.mass.min()))
     assert (env.last.counts[:, 0] < cfg.n_particles).sum() >= 2, "some glasses must spill"
     assert lowest > -0.5 * cfg.particle_mass
+
+
+def test_liquid_landing_on_the_rim_rolls_off_and_only_what_falls_in_is_weighed():
+    """The container's lip is rounded and frictionless: a particle dropped onto it just off the
+    crest falls in or out; none rests on the rim where the scale would weigh it as poured."""
+    from evorew.pour import props
+
+    cfg = TaskConfig(n_particles=8, liquid="particles")  # particles placed by hand
+    env = BatchEnv(1, seed=0, config=cfg)
+    c, lay = env.geometry.container_centre, env.layout
+    crest = props.CONTAINER_INNER_HALF + props.CONTAINER_WALL / 2
+    z = props.CONTAINER_WALL_HEIGHT + cfg.particle_radius + 0.004
+    offsets = (0.002, -0.002, 0.001, -0.001)
+    pts = [c + [crest + o, y, z] for y, o in zip((-0.04, -0.01, 0.02, 0.05), offsets)]
+    pts += [c + [x, crest + o, z] for x, o in zip((-0.04, 0.0, 0.03, 0.05), offsets)]
+    q = env.sim.qpos.copy()
+    q[0, lay.particle_qpos] = np.array(pts)
+    env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
+    for _ in range(100):
+        env.step(np.zeros((1, env.act_dim)))
+    inside = int(env.last.counts[0, CONTAINER])
+    p = env.particle_pos()[0]
+    top = c[2] + props.CONTAINER_WALL_HEIGHT
+    assert not (p[:, 2] > top).any(), "no particle rests on the rim"
+    assert 0 < inside < 8, "the inner half falls in, the outer half out"
+    assert env.last.mass[0] == pytest.approx(inside * cfg.particle_mass, rel=0.05)

@@ -1,0 +1,54 @@
+"""Progress reporting: log lines without a terminal, the ETA, progress.json for `status`."""
+
+import io
+
+import pytest
+
+from evorew.search import progress as P
+
+
+def test_eta_formatting():
+    assert P.format_eta(42) == "42 s"
+    assert P.format_eta(125) == "2 min 05 s"
+    assert P.format_eta(3725) == "1 h 02 min"
+    assert P.format_eta(float("nan")) == "?"
+
+
+def test_lines_chunks_and_eta_without_a_terminal(tmp_path, monkeypatch):
+    clock = [100.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    out = io.StringIO()
+    prog = P.Progress(tmp_path, total=6, stream=out, tty=False, every_s=0.0)
+    prog.chunk_started(["a", "b", "c"], updates=10)
+    for u in range(4):
+        clock[0] += 2.0  # two seconds per update
+        prog.update([{"update": u, "steps_per_s": 1234.0}])
+    # 6 updates left in this chunk + one more chunk of 10 updates, at 2 s each
+    assert prog.eta_s() == pytest.approx(2.0 * (6 + 10))
+    prog.chunk_done(3)
+    assert prog.eta_s() == pytest.approx(2.0 * 10)
+    prog.close()
+    text = out.getvalue()
+    assert "candidates 0/6 | chunk of 3: update 4/10 | 1,234 env steps/s | ETA 32 s" in text
+    assert "candidates 3/6" in text
+    state = P.read_progress(tmp_path)
+    assert state["done"] == 3 and state["total"] == 6 and state["eta_s"] == pytest.approx(20.0)
+
+
+def test_log_lines_are_rate_limited(monkeypatch):
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    out = io.StringIO()
+    prog = P.Progress(None, total=2, stream=out, tty=False, every_s=30.0)
+    prog.chunk_started(["a", "b"], updates=100)
+    for u in range(100):
+        clock[0] += 1.0
+        prog.update([{"update": u}])
+    lines = out.getvalue().splitlines()
+    assert 3 <= len(lines) <= 5, "one line at the start, then one per 30 s"
+
+
+def test_a_missing_or_corrupt_progress_file_reads_as_none(tmp_path):
+    assert P.read_progress(tmp_path) is None
+    (tmp_path / P.PROGRESS_FILE).write_text("{not json")
+    assert P.read_progress(tmp_path) is None
