@@ -4,8 +4,9 @@
   pose: an offset of its centre (x, y, z), the tilt towards the container, a turn about the
   vertical (yaw) and a sideways roll. A first-order filter (``pose_filter_s``) smooths the
   asked-for pose, and the commanded pose follows it at most at
-  :attr:`~evorew.pour.config.TaskConfig.pose_speed` and ``pose_turn_rate`` (so that per-step
-  exploration noise neither flings nor jitters the glass), differential IK turns it into joint
+  :attr:`~evorew.pour.config.TaskConfig.pose_speed`, ``pose_turn_rate`` and, tipping back,
+  ``pose_untilt_rate`` (so that per-step exploration noise neither flings nor jitters the glass,
+  the pour is careful and stopping it quick), differential IK turns it into joint
   targets (:func:`evorew.pour.kinematics.ik_step`) and the joint servos track them. The effort
   term still reads the joint torques.
 * ``torque`` (A = 7): joint torques over ``torque_scale`` of their limits, on top of gravity
@@ -129,7 +130,9 @@ def action_to_ctrl(
     wanted = lo + (action + 1.0) * 0.5 * (hi - lo)
     alpha = 1.0 if config.pose_filter_s <= 0 else min(1.0, dt / config.pose_filter_s)
     command.goal = command.goal + alpha * (wanted - command.goal)
-    rate = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt
-    command.pose = command.pose + np.clip(command.goal - command.pose, -rate, rate)
+    up = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt
+    down = up.copy()
+    down[3] = config.pose_untilt_rate * dt  # tipping back, to stop the flow, may be quicker
+    command.pose = command.pose + np.clip(command.goal - command.pose, -down, up)
     command.target_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
     return command.target_q

@@ -14,7 +14,7 @@ from evorew.pour import actions, props, robot, scene
 from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour.config import TaskConfig
-from evorew.pour.episode import GLASS, SPILLED
+from evorew.pour.episode import GLASS, RIM, SPILLED
 from evorew.pour.observation import obs_dim, observe
 from evorew.pour.sim import Simulator
 
@@ -29,6 +29,7 @@ class BatchEnv:
       backend: ``"batch"`` (mujoco.batch) or ``"loop"`` (a loop over MjData).
       autoreset: reset finished simulations inside :meth:`step` (training); evaluators turn it
         off to read the final state.
+      threads: physics threads of the batch backend (0: every CPU); results do not depend on it.
     """
 
     def __init__(
@@ -38,11 +39,12 @@ class BatchEnv:
         config: TaskConfig | None = None,
         backend: str = "batch",
         autoreset: bool = True,
+        threads: int = 1,
     ):
         self.config = config or TaskConfig()
         self.model, self.layout, _ = scene.compile_scene(self.config)
         self.geometry = measure_lib.make_geometry(self.config, self.layout)
-        self.sim = Simulator(self.model, self.layout, num_envs, backend)
+        self.sim = Simulator(self.model, self.layout, num_envs, backend, threads)
         self.num_envs, self.obs_dim = num_envs, obs_dim(self.config)
         self.act_dim = actions.action_dim(self.config)
         self.control_dt = self.config.control_dt
@@ -126,7 +128,8 @@ class BatchEnv:
         done = (self.steps >= cfg.episode_steps) | diverged
         info = {
             "poured_fraction": m.fraction.copy(),
-            "spilled_fraction": m.counts[:, SPILLED] / cfg.n_particles,
+            # outside the container: spilled or on the rim band (the rubric's spill)
+            "spilled_fraction": (m.counts[:, SPILLED] + m.counts[:, RIM]) / cfg.n_particles,
             "diverged": diverged,
             "episode_step": self.steps.copy(),
         }

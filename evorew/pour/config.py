@@ -63,9 +63,12 @@ class TaskConfig:
     It averages per-step exploration noise before the rate limiter."""
     pose_speed: float = 0.3
     """``glass_pose``: the commanded centre moves at most this fast, m/s."""
-    pose_turn_rate: float = 1.0
-    """``glass_pose``: the commanded tilt, yaw and roll turn at most this fast, rad/s: a careful
-    pour (the Panda's wrist joints reach 2.6 rad/s)."""
+    pose_turn_rate: float = 0.6
+    """``glass_pose``: the commanded tilt towards the container, the yaw and the roll turn at most
+    this fast, rad/s: a careful pour (the paper's liquid starts to flow after ~2 s)."""
+    pose_untilt_rate: float = 2.0
+    """``glass_pose``: the commanded tilt turns back at most this fast, rad/s: stopping the flow
+    is quick (the Panda's wrist joints reach 2.6 rad/s)."""
     torque_scale: float = 0.1
     """In ``torque`` mode, an action of 1 commands this share of each joint's torque limit
     (8.7 N m on the shoulder, 1.2 N m on the wrist: plenty on top of gravity compensation; at
@@ -145,8 +148,8 @@ class TaskConfig:
         need(self.pose_turn_range > 0, "pose_turn_range must be > 0")
         need(self.pose_filter_s >= 0, "pose_filter_s must be >= 0 (0: no filter)")
         need(
-            self.pose_speed > 0 and self.pose_turn_rate > 0,
-            "pose_speed and pose_turn_rate must be > 0",
+            self.pose_speed > 0 and self.pose_turn_rate > 0 and self.pose_untilt_rate > 0,
+            "pose_speed, pose_turn_rate and pose_untilt_rate must be > 0",
         )
         need(self.init_joint_noise >= 0, "init_joint_noise must be >= 0")
         need(0 <= self.init_tilt <= 1.5, f"init_tilt must be in [0, 1.5] rad, got {self.init_tilt}")

@@ -34,6 +34,8 @@ _DIVERGENCE_WARNINGS = [
 class Simulator:
     """Steps ``n`` copies of ``model``; exposes ``qpos``, ``qvel``, ``ctrl`` and derived arrays.
 
+    ``threads``: the batch backend's thread pool (0: every CPU); the loop backend is serial.
+
     Attributes (after :meth:`step` or :meth:`reset`), all ``[N, ...]`` numpy arrays:
       qpos [N, nq], qvel [N, nv], ctrl [N, nu] (writable: the state the next step starts from),
       geom_contype, geom_conaffinity [N, ngeom], body_contype, body_conaffinity [N, nbody]
@@ -42,14 +44,22 @@ class Simulator:
       actuator_force [N, nu], xpos [N, nbody, 3].
     """
 
-    def __init__(self, model: mujoco.MjModel, layout: Layout, n: int, backend: str = "batch"):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        layout: Layout,
+        n: int,
+        backend: str = "batch",
+        threads: int = 1,
+    ):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if n < 1:
             raise ValueError(f"need at least one simulation, got n={n}")
         self.model, self.layout, self.n, self.backend = model, layout, n, backend
         if backend == "batch":
-            self._batch = mujoco.batch.Batch(model, n, nthread=1, persistent=False)
+            # results are bit-identical at any thread count (mujoco.batch)
+            self._batch = mujoco.batch.Batch(model, n, nthread=threads, persistent=False)
             b = self._batch
             self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
             self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
