@@ -62,7 +62,8 @@ def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
 
 
 def add_parser(subparsers: Any) -> None:
-    """Register ``grid``, ``explore``, ``resume`` and ``status`` on an argparse subparsers."""
+    """Register ``grid``, ``explore``, ``resume``, ``repair`` and ``status`` on an argparse
+    subparsers."""
     fmt = argparse.RawDescriptionHelpFormatter
     for mode, text in (
         ("grid", "train the paper's structured 5x5 reward-weight grid"),
@@ -86,6 +87,16 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("run", metavar="RUN", help="run directory")
     _common(p, config=False)
     p.set_defaults(func=cmd_resume)
+    p = subparsers.add_parser(
+        "repair",
+        help="rebuild a missing or corrupt candidates table from the candidate folders",
+        description="Rebuild RUN/candidates.parquet (and the label columns) from the candidate "
+        "folders when it is missing or corrupt; report what was recovered. Nothing is deleted: "
+        "a damaged table is kept beside the new one. `evorew resume` does this by itself.",
+    )
+    p.add_argument("run", metavar="RUN", help="run directory")
+    p.add_argument("--force", action="store_true", help="rebuild even if the table reads fine")
+    p.set_defaults(func=cmd_repair)
     p = subparsers.add_parser(
         "status",
         help="progress of a run",
@@ -134,7 +145,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     from evorew.search.loop import resume
 
     try:
-        store = RunStore.open(args.run)
+        store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         config = from_dict(SearchConfig, store.meta["config"])
         budget = None
         if args.overrides:
@@ -150,6 +161,19 @@ def cmd_resume(args: argparse.Namespace) -> int:
         return 2
     _print_status(summary(store))
     return _finish(store, args)
+
+
+def cmd_repair(args: argparse.Namespace) -> int:
+    """Handler of ``evorew repair``."""
+    from evorew.search.repair import repair
+
+    try:
+        report = repair(args.run, force=args.force)
+    except StoreError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(report.text())
+    return 0
 
 
 def summary(store: RunStore) -> dict[str, Any]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,7 @@ from evorew.config import from_dict, to_dict
 from evorew.search.config import BudgetConfig, SearchConfig
 from evorew.search.executors import CandidateJob, CandidateResult, ChunkSettings, make_executor
 from evorew.search.plan import FINISHED, Features, plan_generation, plan_grid, update_novelty
+from evorew.search.repair import repair, table_problem
 from evorew.search.store import RunStore
 
 
@@ -100,7 +102,8 @@ def resolve_init_from(config: SearchConfig) -> SearchConfig:
 
 
 def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
-    """Candidate files first, their rows last (a done row implies complete files)."""
+    """Candidate files first (its own row, ``candidate.json``, last among them), the table
+    rows last: a done row implies complete files, and the folders can rebuild the table."""
     for r in results:
         if r.checkpoint is not None:
             store.save_checkpoint_bytes(r.candidate, r.checkpoint)
@@ -110,7 +113,8 @@ def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
             store.save_features(r.candidate, r.features)
         store.save_episode_bytes(r.candidate, list(r.episodes))
     store.update_many(
-        {r.candidate: {"status": r.status, "reason": r.reason, **r.summary} for r in results}
+        {r.candidate: {"status": r.status, "reason": r.reason, **r.summary} for r in results},
+        save_rows=True,
     )
 
 
@@ -248,6 +252,10 @@ def resume(
 ) -> RunStore:
     """Continue the run at ``run_dir`` with its saved config; finished candidates are skipped.
 
+    A missing or corrupt candidates table is first rebuilt from the candidate folders
+    (:func:`evorew.search.repair.repair`; what it recovered is printed to stderr), so finished
+    candidates are kept rather than retrained.
+
     ``budget`` replaces the saved budget (e.g. to extend it) and ``changes`` set any of
     :data:`RESUME_CHANGES` (e.g. ``executor="ray"``); both are saved in run.json.
     """
@@ -256,6 +264,8 @@ def resume(
     bad = sorted(set(changes) - set(RESUME_CHANGES))
     if bad:
         raise ValueError(f"resume cannot change {bad}; it may change {RESUME_CHANGES} and budget")
+    if table_problem(run_dir):
+        print(repair(run_dir).text(), file=sys.stderr)
     store = RunStore.open(Path(run_dir))
     with store.driving():
         config = from_dict(SearchConfig, store.meta["config"])

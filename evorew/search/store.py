@@ -4,6 +4,7 @@
 
     RUN/run.json                          config, mode, library versions, created, adjustments
     RUN/candidates.parquet                one row per candidate (:data:`COLUMNS`)
+    RUN/candidates/<id>/candidate.json    the candidate's own row (for rebuilding the table)
     RUN/candidates/<id>/checkpoint.npz    the trained policy (format owned by evorew.ppo)
     RUN/candidates/<id>/metrics.parquet   the training curve
     RUN/candidates/<id>/features.parquet  behaviour features per evaluation episode
@@ -11,7 +12,10 @@
 
 Every write is atomic (temp file in the same directory, then ``os.replace``), so a run killed at
 any moment leaves each file either old or new. The driver writes a candidate's files first and
-its ``done`` row last, so a ``done`` row implies complete files.
+its ``done`` row last, so a ``done`` row implies complete files. Each candidate's folder also
+holds its own row (``candidate.json``, written before the table row at planning and when it
+finishes), so a lost or corrupt table can be rebuilt from the folders
+(:mod:`evorew.search.repair`).
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ from evorew.pour.episode import EpisodeRecord, load_records, save_records
 from evorew.versions import library_versions
 
 FORMAT_VERSION = 1
+#: A candidate's own row inside its folder.
+ROW_FILE = "candidate.json"
 STATUSES = ("pending", "running", "done", "failed")
 
 #: Candidate columns and their dtypes (label columns are filled by the behaviour layer;
@@ -91,7 +97,14 @@ def read_parquet(path: Path, what: str) -> pd.DataFrame:
     try:
         return pd.read_parquet(path)
     except Exception as e:  # pyarrow raises several types for truncated files
-        raise StoreError(f"{what} at {path} is corrupt ({e}); restore or delete the run") from e
+        remedy = _REMEDY.get(path.name, "restore it from a copy or rerun the candidate")
+        raise StoreError(f"{what} at {path} is corrupt ({e}); {remedy}") from e
+
+
+_REMEDY = {
+    "candidates.parquet": "`evorew repair RUN` (or `evorew resume RUN`) rebuilds it from the "
+    "candidate folders",
+}
 
 
 def empty_table() -> pd.DataFrame:
@@ -163,8 +176,9 @@ class RunStore:
         return store
 
     @classmethod
-    def open(cls, path: str | os.PathLike) -> RunStore:
-        """Open an existing run; :class:`StoreError` if ``run.json`` is missing or corrupt."""
+    def open(cls, path: str | os.PathLike, check_table: bool = True) -> RunStore:
+        """Open an existing run; :class:`StoreError` if ``run.json`` is missing or corrupt, or
+        (``check_table``) if the candidates table is missing or corrupt."""
         path = Path(path)
         meta_path = path / "run.json"
         if not meta_path.is_file():
@@ -181,7 +195,8 @@ class RunStore:
                 f"evorew reads format {FORMAT_VERSION}"
             )
         store = cls(path, meta)
-        store.candidates()  # fail early on a corrupt table
+        if check_table:
+            store.candidates()  # fail early on a corrupt table
         return store
 
     # -- metadata ----------------------------------------------------------------------------
@@ -219,15 +234,23 @@ class RunStore:
         self._table = df
 
     def add_candidates(self, rows: list[Mapping[str, Any]]) -> None:
-        """Append new candidate rows (ids must be new)."""
-        self.write_table(pd.concat([self.candidates(), make_rows(rows)], ignore_index=True))
+        """Append new candidate rows (ids must be new); each row goes to its candidate folder
+        first (``candidate.json``), then to the table."""
+        table = self.candidates()
+        new = make_rows(rows)
+        for k, row in enumerate(new.to_dict("records")):
+            self.save_row(row, len(table) + k)
+        self.write_table(pd.concat([table, new], ignore_index=True))
 
     def update(self, candidate_id: str, **fields: Any) -> None:
         """Set columns of one candidate."""
         self.update_many({candidate_id: fields})
 
-    def update_many(self, changes: Mapping[str, Mapping[str, Any]]) -> None:
-        """Set columns of several candidates in one atomic table write."""
+    def update_many(
+        self, changes: Mapping[str, Mapping[str, Any]], save_rows: bool = False
+    ) -> None:
+        """Set columns of several candidates in one atomic table write; ``save_rows`` also
+        writes each changed row to its folder (``candidate.json``) before the table."""
         df = self.candidates()
         index = {c: i for i, c in enumerate(df["candidate"])}
         for cid, fields in changes.items():
@@ -237,6 +260,10 @@ class RunStore:
                 if k not in df.columns:
                     raise StoreError(f"unknown column {k!r}; columns: {list(df.columns)}")
                 df.at[index[cid], k] = v
+        if save_rows:
+            df = _typed(df)
+            for cid in changes:
+                self.save_row(df.iloc[index[cid]].to_dict(), index[cid])
         self.write_table(df)
 
     # -- one driver at a time -------------------------------------------------------------------
@@ -269,8 +296,38 @@ class RunStore:
         return self.path / "candidates" / candidate_id
 
     def clear_candidate(self, candidate_id: str) -> None:
-        """Remove a candidate's files (a half-written attempt) before it is retrained."""
-        shutil.rmtree(self.candidate_dir(candidate_id), ignore_errors=True)
+        """Remove a candidate's files (a half-written attempt) before it is retrained; its
+        planned row (``candidate.json``) stays."""
+        d = self.candidate_dir(candidate_id)
+        if not d.is_dir():
+            return
+        for p in d.iterdir():
+            if p.name == ROW_FILE:
+                continue
+            if p.is_dir():
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                p.unlink(missing_ok=True)
+
+    def row_path(self, candidate_id: str) -> Path:
+        return self.candidate_dir(candidate_id) / ROW_FILE
+
+    def save_row(self, row: Mapping[str, Any], index: int) -> None:
+        """Write one candidate's table row (and its planning position ``index``) to its folder."""
+        text = json.dumps({"index": int(index), "row": dict(row)}, default=_json_default)
+        atomic_write_bytes(self.row_path(str(row["candidate"])), text.encode())
+
+    def load_row(self, candidate_id: str) -> tuple[int, dict[str, Any]]:
+        """(planning position, row) saved by :meth:`save_row`; :class:`StoreError` if the file
+        is missing or corrupt."""
+        p = self.row_path(candidate_id)
+        try:
+            d = json.loads(p.read_text())
+            return int(d["index"]), dict(d["row"])
+        except FileNotFoundError as e:
+            raise StoreError(f"row of {candidate_id} missing: {p}") from e
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError) as e:
+            raise StoreError(f"row of {candidate_id} at {p} is corrupt ({e})") from e
 
     def save_metrics(self, candidate_id: str, df: pd.DataFrame) -> None:
         atomic_write_bytes(
