@@ -1,7 +1,9 @@
 """``evorew record RUN``, ``evorew review RUN`` and ``evorew report RUN``.
 
 ``review`` opens the run's recordings in the rerun viewer (native by default, ``--web`` serves
-the web viewer). Every server the viewer starts is bound to 127.0.0.1, and the viewer runs
+the web viewer, prints the address that loads the recordings and opens it in the system's
+browser when there is one). Every server the viewer starts is bound to 127.0.0.1, and the
+viewer runs
 with analytics off: rerun's viewer skips its analytics pipeline whenever the ``CI``
 environment variable is set (``re_analytics``: "Analytics disabled on CI"), so the viewer
 process gets ``CI=1`` and no ``FORCE_RERUN_ANALYTICS``. Logging to files (``record``) never
@@ -12,8 +14,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
+import socket
 import subprocess
 import sys
+import time
+import urllib.parse
 from pathlib import Path
 
 from evorew.record.run_data import RunStoreError, load_run
@@ -72,6 +78,50 @@ def cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def web_viewer_url(port: int = 9876, web_port: int = 9090, host: str = LOCALHOST) -> str:
+    """The address that opens the web viewer *with* the recordings: the viewer page plus the
+    gRPC proxy it must connect to (``?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3APORT%2Fproxy``, the
+    form rerun 0.41.0 logs; the bare page opens rerun's empty welcome screen)."""
+    proxy = f"rerun+http://{host}:{port}/proxy"
+    return f"http://{host}:{web_port}?url={urllib.parse.quote(proxy, safe='')}"
+
+
+def has_display(env: dict[str, str] | None = None) -> bool:
+    """Whether a graphical browser can open here: macOS and Windows always, elsewhere only with
+    an X11 or Wayland display (without one, Python's ``webbrowser`` would fall back to a text
+    browser that takes over the terminal)."""
+    env = os.environ if env is None else env
+    return sys.platform in ("darwin", "win32") or bool(
+        env.get("DISPLAY") or env.get("WAYLAND_DISPLAY")
+    )
+
+
+def open_in_browser(url: str) -> bool:
+    """Open ``url`` in the system's browser when one exists (see :func:`has_display`);
+    returns whether a browser was asked to open it."""
+    import webbrowser
+
+    if not has_display():
+        return False
+    try:
+        return bool(webbrowser.get().open(url))
+    except webbrowser.Error:
+        return False
+
+
+def wait_for_port(port: int, proc: subprocess.Popen, timeout_s: float = 30.0) -> bool:
+    """Wait until something listens on 127.0.0.1:``port`` (True) or ``proc`` exits or the
+    timeout passes (False)."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end and proc.poll() is None:
+        with socket.socket() as s:
+            s.settimeout(0.5)
+            if s.connect_ex((LOCALHOST, port)) == 0:
+                return True
+        time.sleep(0.1)
+    return False
+
+
 def cmd_review(args: argparse.Namespace) -> int:
     """Handler of ``evorew review``: open the run's recordings in the viewer."""
     run_dir = Path(args.run)
@@ -88,20 +138,59 @@ def cmd_review(args: argparse.Namespace) -> int:
     except (RunStoreError, ValueError) as e:
         print(f"evorew review: {e}", file=sys.stderr)
         return 2
+    url = web_viewer_url(args.port, args.web_port)
     what = (
-        f"serving the web viewer at http://{LOCALHOST}:{args.web_port} (gRPC on "
-        f"{LOCALHOST}:{args.port}); open that address in a browser, Ctrl-C stops it"
+        f"serving the web viewer (HTTP on {LOCALHOST}:{args.web_port}, gRPC on "
+        f"{LOCALHOST}:{args.port})"
         if args.web
         else "spawning the native rerun viewer"
     )
     print(f"{what} with {len(files)} recording(s), analytics off:")
     print("  " + " ".join(cmd))
     if args.dry_run:
+        if args.web:
+            print(f"the recordings would load at {url}")
         return 0
+    # its own process group: stopping review (Ctrl-C, SIGTERM) stops the viewer and rerun's
+    # server process under it, which the ``rerun_cli`` wrapper would leave running
+    proc = subprocess.Popen(cmd, env=viewer_env(), start_new_session=True)
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
-        return subprocess.call(cmd, env=viewer_env())
+        if args.web:
+            if not wait_for_port(args.web_port, proc):
+                print("evorew review: the web viewer did not start (see above)", file=sys.stderr)
+                return proc.wait() or 1
+            opened = not args.no_browser and open_in_browser(url)
+            print(
+                f"open {url} in a browser to see the recordings"
+                + (" (opened in your browser)" if opened else "")
+                + "; Ctrl-C stops the viewer",
+                flush=True,
+            )
+        return proc.wait()
     except KeyboardInterrupt:
         return 130
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        stop_process_group(proc)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def stop_process_group(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """Stop ``proc`` and every process of its group (started with ``start_new_session``)."""
+    if proc.poll() is not None:
+        return
+    try:
+        os.killpg(proc.pid, signal.SIGTERM)
+        proc.wait(timeout_s)
+    except ProcessLookupError:
+        pass
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
 
 
 def cmd_report(args: argparse.Namespace) -> int:
@@ -156,6 +245,11 @@ def add_parser(subparsers) -> list[argparse.ArgumentParser]:
         action="append",
         default=[],
         help="open only this candidate's recording (repeatable)",
+    )
+    rev.add_argument(
+        "--no-browser",
+        action="store_true",
+        help="with --web: print the viewer's address but do not open a browser",
     )
     rev.add_argument("--rewrite", action="store_true", help="rewrite the recordings first")
     rev.add_argument(

@@ -5,9 +5,14 @@ episodes), plus ``overview.rrd`` (the weight -> skill map and the candidate tabl
 candidate: a realistic episode (T=500, P=32, L=10) costs about 0.3 MB at the default particle
 stride (notes/record_sizes.md), so a 10-episode candidate is ~3 MB and a 75-candidate run
 ~230 MB in all; per-candidate files let a reviewer open one policy in a second instead of
-loading the whole run, and are rewritten independently. All files of a run share one
-recording id, so opening several (or all) of them in one viewer merges them into one
-recording; no data is duplicated between files.
+loading the whole run, and are rewritten independently.
+
+Each file is its own recording, named in the viewer ``<run> · <candidate> · <label>`` (and
+``<run> · overview``). A candidate's recording has the application id ``evorew/<candidate>``:
+the viewer shares one blueprint per application id, and each candidate's blueprint shows that
+candidate's episode, so switching recordings switches the scene. The overview (application id
+``evorew``) also holds every candidate's training curves and info, so its training tab compares
+them all (a few kB per candidate; the episodes are never duplicated).
 """
 
 from __future__ import annotations
@@ -35,21 +40,48 @@ from evorew.record.run_data import RunData, load_run
 APPLICATION_ID = "evorew"
 
 
-def recording_id(run: RunData) -> str:
-    """The recording id shared by every file of a run (run directory name + creation time)."""
-    return f"evorew-run:{run.path.resolve().name}:{run.config.get('created', '')}"
+def recording_id(run: RunData, part: str = "overview") -> str:
+    """The recording id of one file of a run: run directory name + creation time + ``part``
+    (``overview`` or a candidate id)."""
+    return f"evorew-run:{run.path.resolve().name}:{run.config.get('created', '')}:{part}"
+
+
+def recording_name(run_name: str, candidate: str | None = None, label: str = "") -> str:
+    """The name the viewer lists a recording under: ``<run> · <candidate> · <label>`` (label
+    when known), or ``<run> · overview`` without a candidate."""
+    if candidate is None:
+        return f"{run_name} · overview"
+    return " · ".join([run_name, str(candidate)] + ([label] if label else []))
+
+
+def application_id(candidate: str | None = None) -> str:
+    """``evorew`` for a run's overview and live stream, ``evorew-<candidate>`` for a candidate's
+    recording (one blueprint per application id in the viewer; characters other than letters,
+    digits, ``-`` and ``_`` become ``_``, as rerun's entry names need)."""
+    if candidate is None:
+        return APPLICATION_ID
+    safe = "".join(ch if ch.isascii() and (ch.isalnum() or ch in "-_") else "_" for ch in candidate)
+    return f"{APPLICATION_ID}-{safe}"
 
 
 def _save(
-    path: Path, rid: str, bp: rr.blueprint.Blueprint, fill: Callable[[rr.RecordingStream], None]
+    path: Path,
+    rid: str,
+    bp: rr.blueprint.Blueprint,
+    fill: Callable[[rr.RecordingStream], None],
+    name: str = "",
+    app_id: str = APPLICATION_ID,
 ) -> Path:
-    """Log ``fill(rec)`` into a new recording saved to ``path`` atomically (temp + rename)."""
+    """Log ``fill(rec)`` into a new recording saved to ``path`` atomically (temp + rename);
+    ``name`` is the recording's name shown by the viewer."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     os.close(fd)
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=rid, send_properties=False)
+    rec = rr.RecordingStream(app_id, recording_id=rid, send_properties=False)
     try:
         rec.save(tmp, default_blueprint=bp)
+        if name:
+            rec.send_recording_name(name)
         fill(rec)
         rec.flush()
         rec.disconnect()
@@ -60,30 +92,49 @@ def _save(
     return path
 
 
+def _candidate_row(run: RunData, candidate: str) -> dict:
+    row = run.candidates.set_index("candidate").loc[candidate].to_dict()
+    row["candidate"] = candidate
+    return row
+
+
+def _log_candidate_and_training(rec: rr.RecordingStream, run: RunData, candidate: str) -> None:
+    cpath = candidate_path(candidate)
+    log_candidate(rec, _candidate_row(run, candidate), cpath)
+    metrics = run.metrics(candidate)
+    if len(metrics):
+        log_training(rec, metrics, cpath)
+
+
 def write_candidate_recording(
     run: RunData,
     candidate: str,
     out: Path,
-    rid: str,
     particle_stride: int = PARTICLE_STRIDE,
     max_episodes: int | None = None,
+    ids: list[str] | None = None,
 ) -> tuple[Path, int]:
-    """Write ``out`` for one candidate; returns (path, number of episodes logged)."""
-    row = run.candidates.set_index("candidate").loc[candidate].to_dict()
-    row["candidate"] = candidate
+    """Write ``out`` for one candidate (its info, training curves and evaluation episodes, in
+    a recording of its own, see the module docstring); returns (path, episodes logged).
+    ``ids``: the candidates the blueprint's training tab lists (default: the run's)."""
     paths = run.episode_paths(candidate)[:max_episodes]
     cpath = candidate_path(candidate)
 
     def fill(rec: rr.RecordingStream) -> None:
-        log_candidate(rec, row, cpath)
-        metrics = run.metrics(candidate)
-        if len(metrics):
-            log_training(rec, metrics, cpath)
+        _log_candidate_and_training(rec, run, candidate)
         for k, p in enumerate(paths):
             log_episode(rec, EpisodeRecord.load(p), f"{cpath}/episode/{k}", particle_stride)
 
-    bp = blueprint(list(run.candidates["candidate"]), focus=candidate)
-    return _save(out, rid, bp, fill), len(paths)
+    bp = blueprint(ids or list(run.candidates["candidate"]), focus=candidate)
+    label = str(_candidate_row(run, candidate).get("label", "") or "")
+    name = recording_name(run.path.resolve().name, candidate, label)
+    rid = recording_id(run, candidate)
+    return _save(out, rid, bp, fill, name, application_id(candidate)), len(paths)
+
+
+def recording_file(candidate: str) -> str:
+    """File name of a candidate's recording: ``candidate_<id>.rrd`` (odd characters -> _)."""
+    return "candidate_" + "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in candidate)
 
 
 def write_run_recordings(
@@ -105,21 +156,26 @@ def write_run_recordings(
     """
     run = load_run(run_dir)
     out_dir = run.path / "recordings"
-    rid = recording_id(run)
     ids = list(run.candidates["candidate"])
     if not ids:
         raise ValueError(f"{run.path} has no candidates; nothing to record")
+
+    def fill_overview(rec: rr.RecordingStream) -> None:
+        log_run_overview(rec, run.candidates)
+        for cid in ids:
+            _log_candidate_and_training(rec, run, cid)
+
     overview = _save(
         out_dir / "overview.rrd",
-        rid,
+        recording_id(run),
         blueprint(ids, tab="training"),
-        lambda rec: log_run_overview(rec, run.candidates),
+        fill_overview,
+        recording_name(run.path.resolve().name),
     )
     written, total, n_total = [overview], overview.stat().st_size, 0
     for cid in ids:
-        name = "candidate_" + "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in cid)
         p, n = write_candidate_recording(
-            run, cid, out_dir / f"{name}.rrd", rid, particle_stride, max_episodes
+            run, cid, out_dir / f"{recording_file(cid)}.rrd", particle_stride, max_episodes, ids
         )
         size = p.stat().st_size
         written.append(p)

@@ -45,6 +45,35 @@ CLASS_COLORS = {"original": (31, 119, 180), "other": (44, 160, 44), "none": (214
 PARTICLE_STRIDE = 1
 
 
+#: Half sizes of the glass's outer box, m (``evorew.pour.props``: inner half 0.03 + wall 0.004,
+#: inner half height 0.055 + floor 0.006), drawn around the glass frame (its centre).
+GLASS_HALF_SIZE = (0.034, 0.034, 0.061)
+#: Colour of the arm's links (the Panda's white).
+ARM_COLOR = (235, 235, 240)
+
+
+def link_radii(n_segments: int) -> np.ndarray:
+    """[n_segments] capsule radii, m, from the Panda's base (0.06) to the flange (0.035)."""
+    return np.linspace(0.06, 0.035, n_segments).astype(np.float32)
+
+
+def link_capsules(link_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Capsules through consecutive link frames: (lengths [T, L-1], start points [T, L-1, 3],
+    quaternions [T, L-1, 4] (x, y, z, w) turning +z onto each segment), from ``link_pos``
+    [T, L, 3]. A zero-length segment (frames that coincide) is a sphere."""
+    p = np.asarray(link_pos, dtype=np.float64)
+    d = p[:, 1:] - p[:, :-1]
+    lengths = np.linalg.norm(d, axis=-1)
+    u = d / np.maximum(lengths, 1e-9)[..., None]
+    # the rotation taking z = (0, 0, 1) onto u: axis z x u, half-angle form (1 + z . u)
+    q = np.stack([-u[..., 1], u[..., 0], np.zeros_like(lengths), 1.0 + u[..., 2]], axis=-1)
+    flipped = q[..., 3] < 1e-9  # u = -z (or no segment): half a turn about x
+    q[flipped] = (1.0, 0.0, 0.0, 0.0)
+    q[lengths < 1e-9] = (0.0, 0.0, 0.0, 1.0)
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return lengths.astype(np.float32), p[:, :-1].astype(np.float32), q.astype(np.float32)
+
+
 def _step_classes(record: EpisodeRecord) -> np.ndarray:
     """[T, P] outcome class per particle and step.
 
@@ -141,11 +170,21 @@ def log_episode(
         )
 
     links = np.asarray(record.link_pos, dtype=np.float32)
-    rec.log(f"{world}/robot", rr.LineStrips3D.from_fields(radii=[0.012]), static=True)
+    lengths, starts, quats = link_capsules(links)
+    n_seg = lengths.shape[1]
+    rec.log(
+        f"{world}/robot",
+        rr.Capsules3D.from_fields(radii=link_radii(n_seg), colors=[ARM_COLOR] * n_seg),
+        static=True,
+    )
     rec.send_columns(
         f"{world}/robot",
         indexes=[times],
-        columns=rr.LineStrips3D.columns(strips=list(links)).partition([1] * T),
+        columns=rr.Capsules3D.columns(
+            lengths=lengths.reshape(-1),
+            translations=starts.reshape(-1, 3),
+            quaternions=quats.reshape(-1, 4),
+        ).partition([n_seg] * T),
     )
     quat = np.asarray(record.glass_quat, dtype=np.float64)[:, [1, 2, 3, 0]]  # wxyz -> xyzw
     rec.send_columns(
@@ -155,7 +194,7 @@ def log_episode(
     )
     rec.log(
         f"{world}/glass",
-        rr.Boxes3D(half_sizes=[[0.035, 0.035, 0.05]], colors=[(200, 220, 255)]),
+        rr.Boxes3D(half_sizes=[GLASS_HALF_SIZE], colors=[(200, 220, 255, 110)], fill_mode="Solid"),
         static=True,
     )
 
@@ -167,7 +206,11 @@ def log_episode(
     cls = _step_classes(record)[idx]
     pos = np.asarray(record.particle_pos[idx], dtype=np.float32)
     radius = float(record.meta.get("particle_radius", 0.0085))
-    rec.log(f"{world}/particles", rr.Points3D.from_fields(radii=[radius]), static=True)
+    rec.log(
+        f"{world}/particles",
+        rr.Points3D.from_fields(radii=[radius], show_labels=False),
+        static=True,
+    )
     rec.send_columns(
         f"{world}/particles",
         indexes=[rr.TimeColumn(SIM_TIME, duration=t[idx])],

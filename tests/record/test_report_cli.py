@@ -58,6 +58,8 @@ def test_review_dry_run_prints_local_viewer_command(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "127.0.0.1:9191" in out and "--serve-web" in out and "--bind 127.0.0.1" in out
     assert "analytics off" in out
+    url = "http://127.0.0.1:9191?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy"
+    assert f"the recordings would load at {url}" in out  # the address that carries the data
     assert not (run / "recordings").exists()  # a dry run writes nothing and spawns nothing
     args = _parser().parse_args(["record", str(run)])
     assert args.func(args) == 0
@@ -66,6 +68,17 @@ def test_review_dry_run_prints_local_viewer_command(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "native" in out and "candidate_c1.rrd" in out and "overview.rrd" in out
     assert "candidate_c0.rrd" not in out.split("\n")[-2]
+
+
+def test_browser_opens_only_where_a_display_exists(monkeypatch):
+    from evorew.record import cli
+
+    monkeypatch.setattr(cli.sys, "platform", "linux")
+    assert not cli.has_display({}) and cli.has_display({"DISPLAY": ":0"})
+    assert cli.has_display({"WAYLAND_DISPLAY": "wayland-0"})
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert cli.open_in_browser("http://127.0.0.1:1") is False  # headless: print, do not open
 
 
 def test_viewer_env_disables_analytics():

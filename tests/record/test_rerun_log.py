@@ -124,7 +124,14 @@ def test_write_run_recordings(tmp_path, capsys):
         assert eps == {"0", "1"}
         assert f"/run/candidate/{cid}/train/return" in ents and n_bp == 1
     ov, rid, _ = read_rrd(paths[0])
-    assert "/run/overview/weight_map" in ov and rids == {rid}
+    assert "/run/overview/weight_map" in ov and rid not in rids and len(rids) == len(CANDIDATES)
+    # the overview compares every candidate's training; each recording carries its own name
+    assert all(f"/run/candidate/{c[0]}/train/return" in ov for c in CANDIDATES)
+    assert ov["/__properties"].column("name") == [["run · overview"]]
+    ents, _, _ = read_rrd(paths[2])
+    assert ents["/__properties"].column("name") == [["run · c1 · fast pour"]]
+    reader = rr.chunk.RrdReader(paths[2])
+    assert reader.recordings()[0].application_id == "evorew-c1"
 
 
 def test_bad_inputs(tmp_path):
@@ -169,3 +176,28 @@ def test_blueprint_views_point_at_logged_entities(tmp_path):
     assert n_views == 8 + len(rl.TRAIN_CURVES) + 3  # episode tab, curves, map + two texts
     missing = {t for t in targets if not any(e == t or e.startswith(t + "/") for e in logged)}
     assert not missing, f"blueprint views with no data: {sorted(missing)}"
+
+
+def test_arm_links_are_capsules_between_link_frames(tmp_path):
+    rec = make_record(T=6, P=2, L=10)
+    lengths, starts, quats = rl.link_capsules(rec.link_pos)
+    assert lengths.shape == (6, 9) and quats.shape == (6, 9, 4)
+    # a capsule runs along +z from its start: rotating (0, 0, length) lands on the next frame
+    x, y, z, w = np.moveaxis(quats.astype(float), -1, 0)
+    axis_z = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
+    ends = starts + axis_z * lengths[..., None]
+    np.testing.assert_allclose(ends, rec.link_pos[:, 1:], atol=1e-5)
+    down = rl.link_capsules(np.array([[[0, 0, 1.0], [0, 0, 0.5], [0, 0, 0.5]]]))
+    np.testing.assert_allclose(down[0], [[0.5, 0.0]], atol=1e-7)  # straight down; a sphere
+    ents, _, _ = read_rrd(_write(tmp_path, lambda r: rl.log_episode(r, rec, "e")))
+    robot = ents["/e/world/robot"]
+    assert len(robot.column("lengths")) == 6 and len(robot.column("lengths")[0]) == 9
+    assert robot.static_rows == 1  # radii and colours once
+
+
+def test_glass_box_matches_the_glass_model():
+    from evorew.pour import props
+
+    outer = props.GLASS_INNER_HALF + props.GLASS_WALL
+    height = props.GLASS_INNER_HALF_HEIGHT + props.GLASS_FLOOR
+    np.testing.assert_allclose(rl.GLASS_HALF_SIZE, (outer, outer, height))
