@@ -3,9 +3,8 @@
 ``review`` opens the run's recordings in the rerun viewer (native by default, ``--web`` serves
 the web viewer, prints the address that loads the recordings and opens it in the system's
 browser when there is one). Every server the viewer starts is bound to 127.0.0.1, and the
-viewer runs
-with analytics off: rerun's viewer skips its analytics pipeline whenever the ``CI``
-environment variable is set (``re_analytics``: "Analytics disabled on CI"), so the viewer
+viewer runs with analytics off: rerun's viewer skips its analytics pipeline whenever the
+``CI`` environment variable is set (``re_analytics``: "Analytics disabled on CI"), so the viewer
 process gets ``CI=1`` and no ``FORCE_RERUN_ANALYTICS``. Logging to files (``record``) never
 sends anything.
 """
