@@ -27,12 +27,13 @@ def profile_path(name: str) -> Path:
     return path
 
 
-def finish_run(run_dir: str | Path, storyboards: bool | None = None) -> dict:
+def finish_run(run_dir: str | Path, storyboards: bool | None = None, live=None) -> dict:
     """Label a run's policies, write its rerun recordings and its report; returns timings (s).
 
     Every step reads the run store only (episode records, metrics), never re-simulates.
     ``storyboards``: draw a rendered storyboard above each skill figure of the report (default:
-    when the run's records come from the real task, see :func:`renderable`).
+    when the run's records come from the real task, see :func:`renderable`). ``live`` (an
+    :class:`evorew.record.live.LiveStream`) receives the labels.
     """
     from evorew.behaviour.cli import label_run, summary
     from evorew.pour.render import storyboard
@@ -46,6 +47,8 @@ def finish_run(run_dir: str | Path, storyboards: bool | None = None) -> dict:
     t0 = time.perf_counter()
     cands, episodes, _ = label_run(run_dir)
     print(summary(cands, episodes))
+    if live is not None:
+        live.labels(cands)
     times["label"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     write_run_recordings(run_dir, verbose=False)

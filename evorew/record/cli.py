@@ -36,15 +36,20 @@ def viewer_env(base: dict[str, str] | None = None) -> dict[str, str]:
 
 
 def viewer_command(
-    files: list[Path], web: bool = False, port: int = 9876, web_port: int = 9090
+    files: list[Path],
+    web: bool = False,
+    port: int = 9876,
+    web_port: int = 9090,
+    live: bool = False,
 ) -> list[str]:
     """The command that opens ``files`` in the viewer of the installed rerun-sdk.
 
     Native: ``python -m rerun_cli --bind 127.0.0.1 --port PORT FILES``. Web: adds
     ``--serve-web --web-viewer-port WEB_PORT``, which hosts the web viewer and its gRPC
     server on 127.0.0.1 only (checked with rerun 0.41.0: both listen on 127.0.0.1).
+    ``live``: no files, a viewer that waits for a logging process to connect on PORT.
     """
-    if not files:
+    if not files and not live:
         raise ValueError("no recordings to open")
     cmd = [sys.executable, "-m", "rerun_cli", "--bind", LOCALHOST, "--port", str(port)]
     if web:

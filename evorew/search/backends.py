@@ -9,8 +9,10 @@
   makes small valid :class:`~evorew.pour.episode.EpisodeRecord` s whose pour speed follows
   1 / w_t and whose spill falls with w_e, so selection and novelty see structure.
 
-A backend is a picklable object with ``train(jobs, settings) -> list[TrainOutput]`` (one per job,
-in order; may raise), ``evaluate(job, checkpoint_bytes, settings) -> list[EpisodeRecord]`` and
+A backend is a picklable object with ``train(jobs, settings, on_update=None) ->
+list[TrainOutput]`` (one per job, in order; may raise; ``on_update(candidate, row)`` is called
+with each training update's metrics row as it happens), ``evaluate(job, checkpoint_bytes,
+settings) -> list[EpisodeRecord]`` and
 ``features(records) -> DataFrame`` (one row per episode).
 """
 
@@ -20,6 +22,7 @@ import dataclasses
 import io
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -40,8 +43,14 @@ class TrainOutput:
     diverged: str = ""
 
 
+#: ``on_update(candidate, row)``: one training update's metrics row of one candidate.
+OnUpdate = Callable[[str, dict], None]
+
+
 class Backend(Protocol):
-    def train(self, jobs: list, settings: Any) -> list[TrainOutput]: ...
+    def train(
+        self, jobs: list, settings: Any, on_update: OnUpdate | None = None
+    ) -> list[TrainOutput]: ...
 
     def evaluate(self, job: Any, checkpoint: bytes, settings: Any) -> list[EpisodeRecord]: ...
 
@@ -66,7 +75,9 @@ def _checkpoint_bytes(ck: Any) -> bytes:
 class PPOBackend:
     """Population PPO on the pouring task (see module docstring)."""
 
-    def train(self, jobs: list, settings: Any) -> list[TrainOutput]:
+    def train(
+        self, jobs: list, settings: Any, on_update: OnUpdate | None = None
+    ) -> list[TrainOutput]:
         from evorew.pour.batch import BatchEnv
         from evorew.ppo.train import LOSS_KEYS, train_population
 
@@ -83,6 +94,7 @@ class PPOBackend:
             [j.seed for j in jobs],
             ppo,
             init=None if all(i is None for i in init) else init,
+            callback=None if on_update is None else _per_candidate(jobs, on_update),
             progress=False,
         )
         outs = []
@@ -113,6 +125,18 @@ class PPOBackend:
         return features(records)
 
 
+def _per_candidate(jobs: list, on_update: OnUpdate) -> Callable[[list[dict]], None]:
+    """A ``train_population`` callback that hands each member's row to ``on_update`` under
+    its candidate id (without the member column)."""
+
+    def callback(rows: list[dict]) -> None:
+        for row in rows:
+            row = dict(row)
+            on_update(jobs[row.pop("member")].candidate, row)
+
+    return callback
+
+
 # -- the fake backend ------------------------------------------------------------------------
 _FAKE_STEPS = 1024  # env steps of a full fake training
 _DT = 0.02
@@ -121,14 +145,21 @@ _DT = 0.02
 class FakeBackend:
     """Deterministic milliseconds-per-candidate stand-in (see module docstring)."""
 
-    def train(self, jobs: list, settings: Any) -> list[TrainOutput]:
+    def train(
+        self, jobs: list, settings: Any, on_update: OnUpdate | None = None
+    ) -> list[TrainOutput]:
         fake = settings.fake
         if fake.delay_s:
             time.sleep(fake.delay_s)
         for j in jobs:
             if j.candidate in fake.fail:
                 raise RuntimeError(f"fake training failure of {j.candidate}")
-        return [self._train_one(j, j.candidate in fake.diverge) for j in jobs]
+        outs = [self._train_one(j, j.candidate in fake.diverge) for j in jobs]
+        if on_update is not None:  # lockstep, as the real learner: update u of every member
+            for u in range(len(outs[0].metrics)):
+                for j, out in zip(jobs, outs, strict=True):
+                    on_update(j.candidate, out.metrics.iloc[u].to_dict())
+        return outs
 
     def _train_one(self, job: Any, diverge: bool) -> TrainOutput:
         rng = np.random.default_rng(job.seed)

@@ -54,6 +54,18 @@ def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
         help="where chunks run (default: the config's executor)",
     )
     p.add_argument("--address", help="Ray cluster address to join (ray executor), e.g. auto")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument(
+        "--viewer",
+        action="store_true",
+        help="stream the run to a rerun viewer spawned on 127.0.0.1 while it trains",
+    )
+    live.add_argument(
+        "--connect",
+        metavar="ADDR",
+        help="stream the run to the rerun viewer or gRPC server at ADDR (PORT, HOST:PORT or "
+        "rerun+http://HOST:PORT/proxy) while it trains",
+    )
     p.add_argument(
         "--no-finish",
         action="store_true",
@@ -116,34 +128,51 @@ def _with_executor(config: SearchConfig, args: argparse.Namespace) -> SearchConf
     return from_dict(SearchConfig, {**to_dict(config), **extra}) if extra else config
 
 
+def _live(run_dir: str | Path, args: argparse.Namespace) -> Any:
+    """The live stream asked for by ``--viewer`` / ``--connect`` (None without them)."""
+    if not (getattr(args, "viewer", False) or getattr(args, "connect", None)):
+        return None
+    from evorew.record.live import LiveStream
+
+    live = LiveStream.open(run_dir, viewer=args.viewer, connect=args.connect)
+    print(f"streaming the run live to {live.url}", file=sys.stderr)
+    return live
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from evorew.search.loop import run_explore, run_grid
 
+    live = None
     try:
         config = _with_executor(load_config(SearchConfig, args.config, args.overrides), args)
         out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"
         print(f"evorew {args.mode}: run directory {out}", file=sys.stderr)
-        store = (run_grid if args.mode == "grid" else run_explore)(config, out)
-    except (ConfigError, StoreError) as e:
+        live = _live(out, args)
+        store = (run_grid if args.mode == "grid" else run_explore)(config, out, live=live)
+        _print_status(summary(store))
+        return _finish(store, args, live)
+    except (ConfigError, StoreError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _print_status(summary(store))
-    return _finish(store, args)
+    finally:
+        if live is not None:
+            live.close()
 
 
-def _finish(store: RunStore, args: argparse.Namespace) -> int:
+def _finish(store: RunStore, args: argparse.Namespace, live: Any = None) -> int:
     """Label the run, write its rerun recordings and its report (unless ``--no-finish``)."""
     if getattr(args, "no_finish", False):
         return 0
     from evorew.demo import finish_run
 
-    finish_run(store.path)
+    finish_run(store.path, live=live)
     return 0
 
 
 def cmd_resume(args: argparse.Namespace) -> int:
     from evorew.search.loop import resume
 
+    live = None
     try:
         store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         config = from_dict(SearchConfig, store.meta["config"])
@@ -155,12 +184,16 @@ def cmd_resume(args: argparse.Namespace) -> int:
             d = apply_overrides({"budget": to_dict(config.budget)}, args.overrides)
             budget = from_dict(BudgetConfig, d["budget"], "budget.")
         changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
-        store = resume(args.run, budget=budget, **changes)
-    except (ConfigError, StoreError) as e:
+        live = _live(args.run, args)
+        store = resume(args.run, budget=budget, live=live, **changes)
+        _print_status(summary(store))
+        return _finish(store, args, live)
+    except (ConfigError, StoreError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _print_status(summary(store))
-    return _finish(store, args)
+    finally:
+        if live is not None:
+            live.close()
 
 
 def cmd_repair(args: argparse.Namespace) -> int:

@@ -22,7 +22,7 @@ import time
 import traceback
 from collections import deque
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -135,12 +135,27 @@ def _reason(e: BaseException) -> str:
     return f"{type(e).__name__}: {e}{where}"[:500]
 
 
+class ChunkObserver(Protocol):
+    """Watches a chunk while it runs in this process (live viewing, see
+    :mod:`evorew.record.live`). Ray workers run without one."""
+
+    def update(self, candidate: str, row: dict[str, Any]) -> None:
+        """One training update's metrics row of ``candidate`` (``evorew.ppo.train`` columns)."""
+
+    def evaluated(self, candidate: str, records: list[EpisodeRecord]) -> None:
+        """``candidate``'s evaluation episodes, as soon as they are finished."""
+
+
 def _train(
-    backend: Backend, jobs: list[CandidateJob], settings: ChunkSettings
+    backend: Backend,
+    jobs: list[CandidateJob],
+    settings: ChunkSettings,
+    observer: ChunkObserver | None = None,
 ) -> list[TrainOutput | str]:
     """Train the chunk; on an exception retrain each job alone. A str entry is a failure."""
+    kw = {"on_update": observer.update} if observer is not None else {}
     try:
-        outs = list(backend.train(jobs, settings))
+        outs = list(backend.train(jobs, settings, **kw))
         if len(outs) != len(jobs):
             raise RuntimeError(f"backend returned {len(outs)} trained members for {len(jobs)} jobs")
         return outs
@@ -149,22 +164,26 @@ def _train(
             return [_reason(e)]
     out: list[TrainOutput | str] = []
     for job in jobs:
-        out.extend(_train(backend, [job], settings))
+        out.extend(_train(backend, [job], settings, observer))
     return out
 
 
 def run_chunk(
-    jobs: list[CandidateJob], settings: ChunkSettings, backend: Backend | None = None
+    jobs: list[CandidateJob],
+    settings: ChunkSettings,
+    backend: Backend | None = None,
+    observer: ChunkObserver | None = None,
 ) -> list[CandidateResult]:
     """Train ``jobs`` in lockstep (they must share ``train_fraction``), evaluate each, return
-    one result per job in order. ``backend`` overrides ``settings.backend`` (tests)."""
+    one result per job in order. ``backend`` overrides ``settings.backend`` (tests);
+    ``observer`` sees every training update and evaluation as it happens."""
     if not jobs:
         return []
     if len({j.train_fraction for j in jobs}) != 1:
         raise ValueError("jobs of one chunk must share train_fraction (lockstep training)")
     backend = backend or get_backend(settings.backend)
     t0 = time.perf_counter()
-    trained = _train(backend, jobs, settings)
+    trained = _train(backend, jobs, settings, observer)
     train_s = (time.perf_counter() - t0) / len(jobs)  # lockstep: each member's share
     results = []
     for job, out in zip(jobs, trained, strict=True):
@@ -178,12 +197,17 @@ def run_chunk(
                 )
             )
             continue
-        results.append(_evaluate(backend, job, out, settings, train_s))
+        results.append(_evaluate(backend, job, out, settings, train_s, observer))
     return results
 
 
 def _evaluate(
-    backend: Backend, job: CandidateJob, out: TrainOutput, settings: ChunkSettings, train_s: float
+    backend: Backend,
+    job: CandidateJob,
+    out: TrainOutput,
+    settings: ChunkSettings,
+    train_s: float,
+    observer: ChunkObserver | None = None,
 ) -> CandidateResult:
     summary: dict[str, Any] = {"train_env_steps": int(out.env_steps), "train_seconds": train_s}
     ret = out.metrics["return"].to_numpy(float) if "return" in out.metrics else np.zeros(0)
@@ -209,6 +233,8 @@ def _evaluate(
     t0 = time.perf_counter()
     try:
         records = backend.evaluate(job, out.checkpoint, settings)
+        if observer is not None:
+            observer.evaluated(job.candidate, records)
         feats = backend.features(records)
         summary.update(summarise_records(records))
         episodes = tuple(_encode(r) for r in records)
@@ -236,12 +262,14 @@ def _evaluate(
 
 
 class LocalExecutor:
-    """Runs chunks one at a time in this process (``max_in_flight`` = 1)."""
+    """Runs chunks one at a time in this process (``max_in_flight`` = 1); ``observer`` (may be
+    set later) watches each chunk as it runs."""
 
     max_in_flight = 1
 
-    def __init__(self, backend: Backend | None = None) -> None:
+    def __init__(self, backend: Backend | None = None, observer: ChunkObserver | None = None):
         self.backend = backend
+        self.observer = observer
         self._queue: deque = deque()
 
     def submit(self, jobs: list[CandidateJob], settings: ChunkSettings) -> Any:
@@ -252,7 +280,7 @@ class LocalExecutor:
     def wait(self, handles: list[Any]) -> tuple[Any, list[CandidateResult]]:
         """Run the oldest submitted chunk; returns (its handle, its results)."""
         handle, jobs, settings = self._queue.popleft()
-        return handle, run_chunk(jobs, settings, self.backend)
+        return handle, run_chunk(jobs, settings, self.backend, self.observer)
 
     def close(self) -> None:
         self._queue.clear()

@@ -21,7 +21,13 @@ import pandas as pd
 
 from evorew.config import from_dict, to_dict
 from evorew.search.config import BudgetConfig, SearchConfig
-from evorew.search.executors import CandidateJob, CandidateResult, ChunkSettings, make_executor
+from evorew.search.executors import (
+    CandidateJob,
+    CandidateResult,
+    ChunkSettings,
+    LocalExecutor,
+    make_executor,
+)
 from evorew.search.plan import FINISHED, Features, plan_generation, plan_grid, update_novelty
 from evorew.search.repair import repair, table_problem
 from evorew.search.store import RunStore
@@ -119,9 +125,15 @@ def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
 
 
 def run_candidates(
-    store: RunStore, config: SearchConfig, ids: list[str], executor: Any, t0: float
+    store: RunStore,
+    config: SearchConfig,
+    ids: list[str],
+    executor: Any,
+    t0: float,
+    live: Any = None,
 ) -> str:
-    """Train/evaluate the unfinished candidates among ``ids``; returns a stop reason or ""."""
+    """Train/evaluate the unfinished candidates among ``ids``; returns a stop reason or "".
+    ``live`` (an :class:`evorew.record.live.LiveStream`) is told of every stored result."""
     table = store.candidates()
     rows = table.set_index("candidate")
     # Chunk boundaries come from the plan, not from what is left: the learner seeds its env
@@ -152,12 +164,20 @@ def run_candidates(
         handle, results = executor.wait(list(in_flight))
         in_flight.pop(handle)
         _write_results(store, results)
+        if live is not None:
+            live.finished(store, results)
     return stop
 
 
-def _open_executor(config: SearchConfig, executor: Any) -> tuple[Any, bool]:
-    if executor is not None:
-        return executor, False
+def _open_executor(config: SearchConfig, executor: Any, live: Any = None) -> tuple[Any, bool]:
+    """(executor, whether this call made it); a local executor streams to ``live``."""
+    ex, owned = (executor, False) if executor is not None else (_make(config), True)
+    if live is not None and isinstance(ex, LocalExecutor):
+        ex.observer = live
+    return ex, owned
+
+
+def _make(config: SearchConfig) -> Any:
     return make_executor(
         config.executor,
         config.address,
@@ -165,7 +185,7 @@ def _open_executor(config: SearchConfig, executor: Any) -> tuple[Any, bool]:
         cpus_per_task=config.ray_cpus_per_task,
         gpus_per_task=config.ray_gpus_per_task,
         max_in_flight=config.max_in_flight,
-    ), True
+    )
 
 
 def _finish(store: RunStore, stop: str) -> RunStore:
@@ -173,15 +193,15 @@ def _finish(store: RunStore, stop: str) -> RunStore:
     return store
 
 
-def _grid(store: RunStore, config: SearchConfig, executor: Any) -> RunStore:
+def _grid(store: RunStore, config: SearchConfig, executor: Any, live: Any = None) -> RunStore:
     t0 = time.monotonic()
     if not len(store.candidates()):
         rows, adjustments, values = plan_grid(config)
         store.update_meta(adjustments=adjustments, grid=values)
         store.add_candidates(rows)
-    ex, owned = _open_executor(config, executor)
+    ex, owned = _open_executor(config, executor, live)
     try:
-        stop = run_candidates(store, config, list(store.candidates()["candidate"]), ex, t0)
+        stop = run_candidates(store, config, list(store.candidates()["candidate"]), ex, t0, live)
     finally:
         if owned:
             ex.close()
@@ -189,10 +209,10 @@ def _grid(store: RunStore, config: SearchConfig, executor: Any) -> RunStore:
     return _finish(store, stop)
 
 
-def _explore(store: RunStore, config: SearchConfig, executor: Any) -> RunStore:
+def _explore(store: RunStore, config: SearchConfig, executor: Any, live: Any = None) -> RunStore:
     t0 = time.monotonic()
     feats = Features(store)
-    ex, owned = _open_executor(config, executor)
+    ex, owned = _open_executor(config, executor, live)
     stop = ""
     try:
         for g in range(config.budget.max_generations):
@@ -206,7 +226,7 @@ def _explore(store: RunStore, config: SearchConfig, executor: Any) -> RunStore:
                 store.update_meta(adjustments=kept + adjustments)
                 store.add_candidates(rows)
             ids = list(store.candidates().query("generation == @g")["candidate"])
-            stop = run_candidates(store, config, ids, ex, t0)
+            stop = run_candidates(store, config, ids, ex, t0, live)
             if stop:
                 break
             update_novelty(store, feats, g)
@@ -216,21 +236,26 @@ def _explore(store: RunStore, config: SearchConfig, executor: Any) -> RunStore:
     return _finish(store, stop)
 
 
-def run_grid(config: SearchConfig, run_dir: str | os.PathLike, executor: Any = None) -> RunStore:
-    """Create a grid run at ``run_dir`` and run it until done or out of budget."""
+def run_grid(
+    config: SearchConfig, run_dir: str | os.PathLike, executor: Any = None, live: Any = None
+) -> RunStore:
+    """Create a grid run at ``run_dir`` and run it until done or out of budget; ``live`` (an
+    :class:`evorew.record.live.LiveStream`) watches it train."""
     config = resolve_init_from(config)
     store = RunStore.create(run_dir, to_dict(config), "grid")
     with store.driving():
-        return _grid(store, config, executor)
+        return _grid(store, config, executor, live)
 
 
-def run_explore(config: SearchConfig, run_dir: str | os.PathLike, executor: Any = None) -> RunStore:
+def run_explore(
+    config: SearchConfig, run_dir: str | os.PathLike, executor: Any = None, live: Any = None
+) -> RunStore:
     """Create an explore run at ``run_dir`` and run its generations until done or out of
-    budget (``budget.max_generations`` and the limits)."""
+    budget (``budget.max_generations`` and the limits); ``live`` watches it train."""
     config = resolve_init_from(config)
     store = RunStore.create(run_dir, to_dict(config), "explore")
     with store.driving():
-        return _explore(store, config, executor)
+        return _explore(store, config, executor, live)
 
 
 #: Config fields that :func:`resume` may change (where and how fast it runs, not what).
@@ -248,6 +273,7 @@ def resume(
     run_dir: str | os.PathLike,
     executor: Any = None,
     budget: BudgetConfig | None = None,
+    live: Any = None,
     **changes: Any,
 ) -> RunStore:
     """Continue the run at ``run_dir`` with its saved config; finished candidates are skipped.
@@ -274,4 +300,5 @@ def resume(
         if changes:
             config = from_dict(SearchConfig, {**to_dict(config), **changes})
             store.update_meta(config=to_dict(config))
-        return (_grid if store.meta["mode"] == "grid" else _explore)(store, config, executor)
+        run = _grid if store.meta["mode"] == "grid" else _explore
+        return run(store, config, executor, live)

@@ -24,9 +24,9 @@ class CountingBackend(FakeBackend):
     def __init__(self) -> None:
         self.trained: list[str] = []
 
-    def train(self, jobs, settings):
+    def train(self, jobs, settings, **kw):
         self.trained += [j.candidate for j in jobs]
-        return super().train(jobs, settings)
+        return super().train(jobs, settings, **kw)
 
 
 def _grid(tmp_path):
