@@ -4,9 +4,12 @@ evorew demo                 the main job on a small embedded default (grid, labe
 evorew pour                 run scripted reference behaviours and print what was measured
 evorew grid | explore       reward-mutation search (the paper's grid, open-ended evolution)
 evorew resume | status RUN  continue an interrupted run, show its progress
+evorew repair RUN           rebuild a damaged candidates table from the candidate folders
 evorew label RUN            label a run's policies automatically
 evorew record | review RUN  write rerun recordings, open them in the viewer
 evorew report RUN           write the run's report (Markdown + HTML)
+evorew skills [export] RUN  list a run's skills, export them into a skill library
+evorew play SKILL_DIR       run an exported skill in the task
 """
 
 from __future__ import annotations
@@ -81,10 +84,12 @@ def build_parser() -> argparse.ArgumentParser:
     from evorew.behaviour import cli as behaviour_cli
     from evorew.record import cli as record_cli
     from evorew.search import cli as search_cli
+    from evorew.skills import cli as skills_cli
 
     search_cli.add_parser(sub)
     behaviour_cli.add_parser(sub)
     record_cli.add_parser(sub)
+    skills_cli.add_parser(sub)
     return parser
 
 

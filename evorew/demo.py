@@ -119,4 +119,7 @@ def run_demo(out: str, profile: str = "demo", overrides: list[str] | tuple = ())
     print(f"report:     {run_dir / 'report' / 'report.html'} (and report.md)")
     print(f"recordings: {run_dir / 'recordings'}/*.rrd")
     print(f"review:     evorew review {run_dir}    (rerun viewer; --web for the browser)")
+    print(
+        f"skills:     evorew skills {run_dir}    (then `evorew skills export {run_dir} --out DIR`)"
+    )
     return 0

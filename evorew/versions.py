@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import functools
 import platform
+import subprocess
 import sys
 from importlib import metadata
+from pathlib import Path
 
 #: Distributions whose versions change numbers (physics, learner, recordings).
 PINNED = (
@@ -40,6 +43,28 @@ def check_compatible(saved: dict[str, str], keys: tuple[str, ...] = ("mujoco", "
         for k in keys
         if k in saved and saved.get(k) != now.get(k)
     ]
+
+
+@functools.cache
+def source_commit() -> str:
+    """The git commit of the evorew source in use (``<sha>`` or ``<sha>-dirty`` when tracked
+    files have changes), or ``""`` when it is not a git checkout or git is missing."""
+    root = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str:
+        out = subprocess.run(
+            ["git", "-C", str(root), *args], capture_output=True, text=True, timeout=10
+        )
+        return out.stdout.strip() if out.returncode == 0 else ""
+
+    try:
+        sha = git("rev-parse", "HEAD")
+        if not sha:
+            return ""
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{sha}-dirty" if dirty else sha
 
 
 if __name__ == "__main__":

@@ -104,6 +104,10 @@ def _add_fake(args: list[str]) -> list[str]:
         return [*args, *FAKE]
     if sub == "review":
         return [*args, "--dry-run"]
+    if sub == "play" or args[:2] == ["skills", "export"]:
+        # the fake backend's policies cannot run in the task: tests/skills exports and plays
+        # a tiny real PPO run; here the command's help must answer
+        return [sub, "--help"]
     return args
 
 
@@ -124,11 +128,12 @@ def test_readme_commands_run(tmp_path):
     assert "labelled 4 candidates" in out["label"]
     assert "paper (of 25)" in (smoke / "report" / "report.md").read_text()
     assert "127.0.0.1" in out["review"]  # the viewer command, bound to localhost
+    assert "intact" in out["repair"] and "[" in out["skills"]
 
 
 @pytest.mark.slow
 def test_python_api_block_runs(tmp_path):
-    (block,) = [b for lang, b in code_blocks(README) if lang == "python"]
+    (block,) = [b for lang, b in code_blocks(README) if lang == "python" and "zoo" in b]
     assert "n_per_behaviour=2" in block
     code = block.replace("n_per_behaviour=2", "n_per_behaviour=1")  # 7 episodes, not 14
     code += (

@@ -11,6 +11,7 @@ import html
 import json
 import math
 import os
+import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -173,6 +174,35 @@ def _skill_examples(run: RunData, limit: int) -> list[tuple[str, str, EpisodeRec
     return out
 
 
+def library_entries(run: RunData) -> dict[str, list[Path]]:
+    """candidate id -> the skill library folders it was exported to (``RUN/skills.json``,
+    written by ``evorew skills export``); {} when none was exported or the file is unreadable."""
+    try:
+        links = json.loads((run.path / "skills.json").read_text())
+        libs = links["libraries"]
+        return {
+            cid: [
+                Path(lib) / sid for lib, ids in libs.items() for c, sid in ids.items() if c == cid
+            ]
+            for cid in {c for ids in libs.values() for c in ids}
+        }
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _entry_links(entries: list[Path], report_dir: Path) -> str:
+    """Markdown links to library entries (their card), relative to the report when possible."""
+    out = []
+    for e in entries:
+        card = e / "card.json"
+        try:
+            href = os.path.relpath(card, report_dir)
+        except ValueError:
+            href = str(card)
+        out.append(f"[{e.name}]({href})")
+    return ", ".join(out)
+
+
 def write_report(
     run_dir: str | os.PathLike, storyboard: Storyboard | None = None, max_skills: int = 8
 ) -> Path:
@@ -225,12 +255,28 @@ def write_report(
             figures.weight_skill_map_figure(cands), fig_dir / WEIGHT_MAP, dpi=DPI
         )[0]
         md += ["### Weight -> skill map", "", _image_md(png, "weight map"), ""]
+    library = library_entries(run)
     for label, cid, rec in _skill_examples(run, max_skills):
         board = storyboard(rec) if storyboard is not None else None
         fig = figures.skill_figure(rec, f"{label} ({cid}, episode 0)", board)
         stem = "skill_" + "".join(ch if ch.isalnum() else "_" for ch in label)
         png = figures.save_figure(fig, fig_dir / stem, dpi=DPI)[0]
         md += [f"### Skill: {label}", "", _image_md(png, label), ""]
+        if cid in library:
+            md += [f"Library entry of {cid}: {_entry_links(library[cid], out)}", ""]
+    md += ["## Skill library", ""]
+    if library:
+        labels = cands.set_index("candidate")["label"] if "label" in cands else pd.Series()
+        md += [
+            f"- **{_fmt(labels.get(cid, ''))}** ({cid}): {_entry_links(entries, out)}"
+            for cid, entries in sorted(library.items())
+        ]
+    else:
+        md.append(
+            f"_No skill exported yet: `evorew skills export {run.path} --out DIR` writes the "
+            "library (checkpoint, card, storyboard, video and recording per skill)._"
+        )
+    md.append("")
     cols = [c for c in TABLE_COLUMNS if c in cands]
     md += ["## Candidates", "", markdown_table(cands[cols]), ""]
     if "label_explanation" in cands:
@@ -252,6 +298,22 @@ def write_report(
     path = atomic_write_bytes(out / "report.md", text.encode())
     atomic_write_bytes(out / "report.html", markdown_to_html(text, run.path.name).encode())
     return path
+
+
+_LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")
+_BOLD = re.compile(r"\*\*([^*]+)\*\*")
+
+
+def _inline(text: str) -> str:
+    """Escaped ``text`` with Markdown links and bold as HTML."""
+    out, last = [], 0
+    for m in _LINK.finditer(text):
+        out.append(_BOLD.sub(r"<b>\1</b>", html.escape(text[last : m.start()])))
+        href, label = html.escape(m.group(2), quote=True), html.escape(m.group(1))
+        out.append(f'<a href="{href}">{label}</a>')
+        last = m.end()
+    out.append(_BOLD.sub(r"<b>\1</b>", html.escape(text[last:])))
+    return "".join(out)
 
 
 def markdown_to_html(text: str, title: str) -> str:
@@ -289,10 +351,10 @@ def markdown_to_html(text: str, title: str) -> str:
             alt, src = line[2:].split("](", 1)
             body.append(f'<p><img alt="{html.escape(alt)}" src="{src[:-1]}"></p>')
         elif line.startswith("- "):
-            body.append(("<ul>" if not in_list else "") + f"<li>{html.escape(line[2:])}</li>")
+            body.append(("<ul>" if not in_list else "") + f"<li>{_inline(line[2:])}</li>")
             in_list = True
         elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
+            body.append(f"<p>{_inline(line)}</p>")
     body.append("</table>" if in_table else "")
     body.append("</ul>" if in_list else "")
     style = (

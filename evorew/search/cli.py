@@ -139,16 +139,13 @@ def _live(run_dir: str | Path, args: argparse.Namespace) -> Any:
     return live
 
 
-def cmd_run(args: argparse.Namespace) -> int:
-    from evorew.search.loop import run_explore, run_grid
-
+def _drive(args: argparse.Namespace, run_dir: str, start: Any) -> int:
+    """Run ``start(live) -> RunStore`` with the live stream asked for, print the status and
+    finish the run; errors of config, store and stream become exit code 2."""
     live = None
     try:
-        config = _with_executor(load_config(SearchConfig, args.config, args.overrides), args)
-        out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"
-        print(f"evorew {args.mode}: run directory {out}", file=sys.stderr)
-        live = _live(out, args)
-        store = (run_grid if args.mode == "grid" else run_explore)(config, out, live=live)
+        live = _live(run_dir, args)
+        store = start(live)
         _print_status(summary(store))
         return _finish(store, args, live)
     except (ConfigError, StoreError, ValueError, RuntimeError) as e:
@@ -157,6 +154,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         if live is not None:
             live.close()
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from evorew.search.loop import run_explore, run_grid
+
+    try:
+        config = _with_executor(load_config(SearchConfig, args.config, args.overrides), args)
+    except ConfigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"
+    print(f"evorew {args.mode}: run directory {out}", file=sys.stderr)
+    run = run_grid if args.mode == "grid" else run_explore
+    return _drive(args, out, lambda live: run(config, out, live=live))
 
 
 def _finish(store: RunStore, args: argparse.Namespace, live: Any = None) -> int:
@@ -172,7 +183,6 @@ def _finish(store: RunStore, args: argparse.Namespace, live: Any = None) -> int:
 def cmd_resume(args: argparse.Namespace) -> int:
     from evorew.search.loop import resume
 
-    live = None
     try:
         store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         config = from_dict(SearchConfig, store.meta["config"])
@@ -183,17 +193,13 @@ def cmd_resume(args: argparse.Namespace) -> int:
                 raise ConfigError(f"resume only changes the budget; not allowed: {bad}")
             d = apply_overrides({"budget": to_dict(config.budget)}, args.overrides)
             budget = from_dict(BudgetConfig, d["budget"], "budget.")
-        changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
-        live = _live(args.run, args)
-        store = resume(args.run, budget=budget, live=live, **changes)
-        _print_status(summary(store))
-        return _finish(store, args, live)
-    except (ConfigError, StoreError, ValueError, RuntimeError) as e:
+    except (ConfigError, StoreError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    finally:
-        if live is not None:
-            live.close()
+    changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
+    return _drive(
+        args, args.run, lambda live: resume(args.run, budget=budget, live=live, **changes)
+    )
 
 
 def cmd_repair(args: argparse.Namespace) -> int:

@@ -2,7 +2,8 @@
 
 ::
 
-    RUN/run.json                          config, mode, library versions, created, adjustments
+    RUN/run.json                          config, mode, library versions, source commit, created,
+                                          adjustments
     RUN/candidates.parquet                one row per candidate (:data:`COLUMNS`)
     RUN/candidates/<id>/candidate.json    the candidate's own row (for rebuilding the table)
     RUN/candidates/<id>/checkpoint.npz    the trained policy (format owned by evorew.ppo)
@@ -35,7 +36,7 @@ import pandas as pd
 
 from evorew.io import atomic_write_bytes, atomic_write_path
 from evorew.pour.episode import EpisodeRecord, load_records, save_records
-from evorew.versions import library_versions
+from evorew.versions import library_versions, source_commit
 
 FORMAT_VERSION = 1
 #: A candidate's own row inside its folder.
@@ -166,6 +167,7 @@ class RunStore:
             "mode": mode,
             "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
             "versions": library_versions(),
+            "commit": source_commit(),
             "config": dict(config),
             **(extra or {}),
         }
