@@ -140,18 +140,24 @@ def _live(run_dir: str | Path, args: argparse.Namespace) -> Any:
 
 
 def _drive(args: argparse.Namespace, run_dir: str, start: Any) -> int:
-    """Run ``start(live) -> RunStore`` with the live stream asked for, print the status and
-    finish the run; errors of config, store and stream become exit code 2."""
-    live = None
+    """Run ``start(watch) -> RunStore`` with the progress display and the live stream asked for,
+    print the status and finish the run; errors of config, store and stream become exit code 2."""
+    from evorew.search.progress import Progress, Watchers
+
+    live = progress = None
     try:
         live = _live(run_dir, args)
-        store = start(live)
+        progress = Progress(run_dir, total=0)
+        store = start(Watchers(progress, live))
+        progress.close()
         _print_status(summary(store))
         return _finish(store, args, live)
     except (ConfigError, StoreError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     finally:
+        if progress is not None:
+            progress.close()
         if live is not None:
             live.close()
 
@@ -287,10 +293,17 @@ def cmd_status(args: argparse.Namespace) -> int:
     except StoreError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    from evorew.search.progress import describe, read_progress
+
+    state = read_progress(args.run) if s["running"] else None
+    if state is not None:
+        s["progress"] = state
     if args.json:
         print(json.dumps(s, indent=2, default=str))
     else:
         _print_status(s)
+        if state is not None:
+            print(f"  {describe(state)}")
     return 0
 
 

@@ -124,6 +124,13 @@ def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
     )
 
 
+def _chunk_updates(config: SearchConfig, jobs: list[CandidateJob]) -> int:
+    """PPO updates a chunk of ``jobs`` trains for (fine-tuning trains a fraction)."""
+    ppo = config.ppo
+    steps = max(ppo.batch_size, int(round(ppo.total_env_steps * jobs[0].train_fraction)))
+    return steps // ppo.batch_size
+
+
 def run_candidates(
     store: RunStore,
     config: SearchConfig,
@@ -133,7 +140,9 @@ def run_candidates(
     live: Any = None,
 ) -> str:
     """Train/evaluate the unfinished candidates among ``ids``; returns a stop reason or "".
-    ``live`` (an :class:`evorew.record.live.LiveStream`) is told of every stored result."""
+    ``live`` (a watcher: :class:`evorew.record.live.LiveStream`,
+    :class:`evorew.search.progress.Progress`, or several in a ``Watchers``) is told when a
+    chunk starts (``started``, if it has it) and of every stored result (``finished``)."""
     table = store.candidates()
     rows = table.set_index("candidate")
     # Chunk boundaries come from the plan, not from what is left: the learner seeds its env
@@ -159,6 +168,10 @@ def run_candidates(
             store.update_many({cid: {"status": "running", "reason": ""} for cid in chunk})
             jobs = [_job(store, cid, rows.loc[cid], config) for cid in chunk]
             in_flight[executor.submit(jobs, settings)] = chunk
+            started = getattr(live, "started", None)
+            if started is not None:  # e.g. the progress display
+                n_done = int(store.candidates()["status"].isin(FINISHED).sum())
+                started(chunk, _chunk_updates(config, jobs), total=len(table), done=n_done)
         if not in_flight:
             break
         handle, results = executor.wait(list(in_flight))

@@ -1,8 +1,10 @@
 """Progress of a running search: a bar on a terminal, log lines elsewhere, an ETA for `status`.
 
-The loop reports three events: a chunk starts (its candidates and PPO updates), a PPO update of
-the chunk finished (the learner's metric rows), a chunk finished. :class:`Progress` turns them
-into
+:class:`Progress` is a watcher of the search loop (like the live stream,
+``evorew.record.live.LiveStream``; :class:`Watchers` runs several): the loop tells it when a chunk
+starts (its candidates and PPO updates), of every training update of every candidate as it
+happens (in this process; a Ray chunk reports when it returns) and when a chunk's results are
+stored. It turns them into
 
 * on a terminal, a tqdm bar of candidates done with the chunk's update, env steps/s and the ETA;
 * elsewhere (logs, CI), one line every ``every_s`` seconds and one per finished chunk;
@@ -82,7 +84,35 @@ class Progress:
 
             self._bar = tqdm(total=self.total, initial=self.done, unit="cand", file=self.stream)
 
-    # -- events ---------------------------------------------------------------------------------
+    # -- events (the loop's watcher protocol) -----------------------------------------------------
+    def started(
+        self, candidates: list[str], updates: int, total: int | None = None, done: int | None = None
+    ) -> None:
+        """A chunk of ``candidates`` starts training for ``updates`` PPO updates; ``total`` and
+        ``done`` (candidates of the run, finished so far) correct the counts when given."""
+        if total is not None:
+            self.total = int(total)
+        if done is not None:
+            self.done = int(done)
+            if self._bar is not None:
+                self._bar.total, self._bar.n = self.total, self.done
+                self._bar.refresh()
+        self.chunk_started(candidates, updates)
+
+    def update(self, candidate: str, row: dict) -> None:
+        """One training update's metrics row of ``candidate`` (the chunk's first candidate's
+        rows count the updates)."""
+        if not self._chunk or candidate == self._chunk[0]:
+            self.update_rows([row])
+
+    def evaluated(self, candidate: str, records: list) -> None:
+        """A candidate's evaluation episodes are in (nothing to show)."""
+
+    def finished(self, store: Any, results: list) -> None:
+        """A chunk's results are stored."""
+        self.chunk_done(len(results))
+
+    # -- events, as plain calls -----------------------------------------------------------------
     def chunk_started(self, candidates: list[str], updates: int) -> None:
         """A chunk of ``candidates`` starts training for ``updates`` PPO updates."""
         self._chunk, self._updates, self._update = list(candidates), int(updates), 0
@@ -91,7 +121,7 @@ class Progress:
         self._chunk_start = self._tick = time.monotonic()
         self._emit(force=True)
 
-    def update(self, rows: list[dict]) -> None:
+    def update_rows(self, rows: list[dict]) -> None:
         """One PPO update of the chunk finished; ``rows`` are the learner's metric rows."""
         now = time.monotonic()
         self._update_s.append(now - self._tick)
@@ -111,10 +141,12 @@ class Progress:
         self._emit(force=True)
 
     def close(self) -> None:
+        """Close the bar and write the final state (again is harmless)."""
         if self._bar is not None:
             self._bar.close()
             self._bar = None
-        self._write(force=True)
+        if self.total:
+            self._write(force=True)
 
     # -- the numbers ----------------------------------------------------------------------------
     def eta_s(self) -> float:
@@ -170,6 +202,52 @@ class Progress:
             return
         self._last_write = now
         atomic_write_bytes(self.path, json.dumps(self.state()).encode())
+
+
+class Watchers:
+    """Several watchers of the loop as one: each event goes to every watcher that has it."""
+
+    def __init__(self, *watchers: Any) -> None:
+        self.watchers = [w for w in watchers if w is not None]
+
+    def _call(self, name: str, *args: Any, **kwargs: Any) -> None:
+        for w in self.watchers:
+            fn = getattr(w, name, None)
+            if fn is not None:
+                fn(*args, **kwargs)
+
+    def started(self, *args: Any, **kwargs: Any) -> None:
+        self._call("started", *args, **kwargs)
+
+    def update(self, candidate: str, row: dict) -> None:
+        self._call("update", candidate, row)
+
+    def evaluated(self, candidate: str, records: list) -> None:
+        self._call("evaluated", candidate, records)
+
+    def finished(self, store: Any, results: list) -> None:
+        self._call("finished", store, results)
+
+    def labels(self, *args: Any, **kwargs: Any) -> None:
+        self._call("labels", *args, **kwargs)
+
+    def close(self) -> None:
+        self._call("close")
+
+
+def describe(state: dict) -> str:
+    """A line for ``evorew status`` from a progress.json state (its ETA counted down by the
+    state's age)."""
+    eta = float(state.get("eta_s", float("nan"))) - float(state.get("age_s", 0.0))
+    chunk = state.get("chunk") or []
+    where = f", chunk of {len(chunk)} at update {state.get('update')}/{state.get('updates')}"
+    sps = state.get("env_steps_per_s")
+    rate = f", {sps:,.0f} env steps/s" if isinstance(sps, (int, float)) and sps == sps else ""
+    return (
+        f"in progress: {state.get('done')}/{state.get('total')} candidates"
+        f"{where if chunk else ''}{rate}; ETA {format_eta(max(eta, 0.0))} (projected, "
+        f"as of {format_eta(state.get('age_s', 0.0))} ago)"
+    )
 
 
 def read_progress(run_dir: str | Path) -> dict | None:

@@ -63,3 +63,28 @@ def test_help(cmd, capsys):
     with pytest.raises(SystemExit) as e:
         main([cmd, "--help"])
     assert e.value.code == 0 and "usage:" in capsys.readouterr().out
+
+
+def test_a_run_shows_progress_and_status_shows_its_eta(tmp_path, capsys):
+    run = tmp_path / "run"
+    rc = main(
+        ["grid", "--out", str(run), "--no-finish", *_sets("grid_z=[-1.0,1.0]", "seeds=[0]", "population=2")]
+    )
+    assert rc == 0
+    err = capsys.readouterr().err
+    # without a terminal: a line per chunk start and end, with the chunk's update and an ETA
+    assert "candidates 0/4 | chunk of 2: update 0/" in err and "ETA" in err
+    assert "candidates 4/4" in err
+    # a run in progress: status reads the progress file the running process writes
+    from evorew.search.progress import Progress
+    from evorew.search.store import RunStore
+
+    store = RunStore.open(run)
+    store.update_many({store.candidates()["candidate"].iloc[0]: {"status": "running"}})
+    prog = Progress(run, total=4, done=3, tty=False)
+    prog.chunk_started(["c"], updates=10)
+    prog.update_rows([{"update": 0, "steps_per_s": 500.0}])
+    prog.close()
+    assert main(["status", str(run)]) == 0
+    out = capsys.readouterr().out
+    assert "in progress: 3/4 candidates, chunk of 1 at update 1/10, 500 env steps/s; ETA" in out

@@ -22,7 +22,7 @@ def test_lines_chunks_and_eta_without_a_terminal(tmp_path, monkeypatch):
     prog.chunk_started(["a", "b", "c"], updates=10)
     for u in range(4):
         clock[0] += 2.0  # two seconds per update
-        prog.update([{"update": u, "steps_per_s": 1234.0}])
+        prog.update_rows([{"update": u, "steps_per_s": 1234.0}])
     # 6 updates left in this chunk + one more chunk of 10 updates, at 2 s each
     assert prog.eta_s() == pytest.approx(2.0 * (6 + 10))
     prog.chunk_done(3)
@@ -43,7 +43,7 @@ def test_log_lines_are_rate_limited(monkeypatch):
     prog.chunk_started(["a", "b"], updates=100)
     for u in range(100):
         clock[0] += 1.0
-        prog.update([{"update": u}])
+        prog.update_rows([{"update": u}])
     lines = out.getvalue().splitlines()
     assert 3 <= len(lines) <= 5, "one line at the start, then one per 30 s"
 
