@@ -38,6 +38,27 @@ def _ray(loopback: bool = False) -> Any:
     return ray
 
 
+#: What to do when a cluster refuses the driver's token (Ray >= 2.5x turns token
+#: authentication on by default).
+TOKEN_HELP = (
+    "the Ray cluster at {address} refused this driver's authentication token. Ray's token "
+    "authentication is on by default: every node and the driver need the head's token. On the "
+    "head run `ray get-auth-token` and copy the token to ~/.ray/auth_token on this machine (or "
+    "set RAY_AUTH_TOKEN, or point RAY_AUTH_TOKEN_PATH at a file holding it); see "
+    "paper_repro/README.md. Ray said: {error}"
+)
+
+
+def _join(ray: Any, address: str) -> None:
+    """Join the cluster at ``address``; an authentication failure is a clear RuntimeError."""
+    try:
+        ray.init(address=address, log_to_driver=False)
+    except Exception as e:  # noqa: BLE001 - ray.exceptions.AuthenticationError and kin
+        if "auth" in type(e).__name__.lower() or "token" in str(e).lower():
+            raise RuntimeError(TOKEN_HELP.format(address=address, error=e)) from e
+        raise
+
+
 class RayExecutor:
     """Runs chunks as Ray tasks, several at once.
 
@@ -62,7 +83,7 @@ class RayExecutor:
         self._owns = not ray.is_initialized()
         if self._owns:
             if address:
-                ray.init(address=address, log_to_driver=False)
+                _join(ray, address)
             else:
                 ray.init(
                     num_cpus=num_cpus,
