@@ -115,7 +115,8 @@ def main() -> None:
                 f"{time.perf_counter() - t0:7.0f} s  steps {r['env_steps']:9d}  return "
                 f"{r['return']:7.3f}  poured {r['poured_fraction']:5.2f}  spilled "
                 f"{r['spilled_fraction']:5.2f}  entropy {r['entropy']:6.2f}  kl "
-                f"{r['approx_kl']:.4f}  steps/s {r['steps_per_s']:6.0f}",
+                f"{r['approx_kl']:.4f}  ev {r['explained_variance']:5.2f}  steps/s "
+                f"{r['steps_per_s']:6.0f}",
                 flush=True,
             )
 

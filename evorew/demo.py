@@ -75,13 +75,21 @@ def run_pipeline(
         ``address``, ...).
     """
     from evorew.search import loop
+    from evorew.search.progress import Progress
 
     t0 = time.perf_counter()
-    if resume:
-        loop.resume(run_dir, **resume_kwargs)
-    else:
-        loop.run_grid(config, run_dir)
+    progress = Progress(run_dir, total=0)
+    try:
+        if resume:
+            store = loop.resume(run_dir, live=progress, **resume_kwargs)
+        else:
+            store = loop.run_grid(config, run_dir, live=progress)
+    finally:
+        progress.close()
     times = {"search": time.perf_counter() - t0}
+    stop = store.meta.get("last_stop", "complete")
+    if stop != "complete":
+        print(f"stopped ({stop}): {progress.line()}; run the same command again to go on")
     times.update(finish_run(run_dir, storyboards))
     return times
 

@@ -58,9 +58,10 @@ class TaskConfig:
     to flow near 1.2 rad with a full glass)."""
     pose_turn_range: float = 0.6
     """``glass_pose``: yaw and side roll at an action of +-1, rad."""
-    pose_filter_s: float = 0.0
+    pose_filter_s: float = 0.1
     """``glass_pose``: time constant of the first-order filter on the asked-for pose, s (0: none).
-    It averages per-step exploration noise before the rate limiter."""
+    It averages per-step exploration noise before the rate limiter, so that the deterministic
+    policy does what the stochastic one learnt to do (BENCHMARKS.md)."""
     pose_speed: float = 0.3
     """``glass_pose``: the commanded centre moves at most this fast, m/s."""
     pose_turn_rate: float = 0.6
@@ -86,8 +87,10 @@ class TaskConfig:
     step, so an episode's effort does not depend on the control rate. 0.1 is the torque action
     mode's full scale (8.7 N m shoulder, 1.2 N m wrist): a smooth pour costs ~0.3, shaking ~3
     (``evorew.reward``)."""
-    overfill_penalty: float = 1.0
-    """Slope of the accuracy credit past the target (``evorew.reward.credited_fraction``)."""
+    overfill_penalty: float = 2.0
+    """Slope of the accuracy credit past the target (``evorew.reward.credited_fraction``): an
+    overfill costs twice an underfill of the same size, since liquid poured too much cannot be
+    taken back (at 1, the learnt pours ended 1.2-1.4 x the target; BENCHMARKS.md)."""
     rim_band: float = 0.06
     """Width of the band outside the container's walls that counts as the rim."""
     container_offset: tuple[float, float] = (0.12, 0.0)

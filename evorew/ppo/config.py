@@ -167,7 +167,7 @@ def _is_num(v: Any) -> bool:
 #: The hyper-parameters that learn the baseline pour from scratch, from upright
 #: (benchmarks/baseline_pour.py, BENCHMARKS.md): a large batch (32 envs x 128 steps per update)
 #: and a small learning rate keep advantage noise from drowning the pour signal; a small
-#: action noise (std 0.22) keeps the deterministic policy close to the stochastic one it was
+#: action noise (std 0.14) keeps the deterministic policy close to the stochastic one it was
 #: trained as (at std 0.37 it under-poured by a fifth); no discount (gamma = 1): an episode is a
 #: fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the only time
 #: preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would add a
@@ -179,6 +179,6 @@ POUR_BASELINE = PPOConfig(
     minibatches=4,
     gamma=1.0,
     lr=1e-4,
-    init_log_std=-1.5,
+    init_log_std=-2.0,
     total_env_steps=1_200_000,
 )
