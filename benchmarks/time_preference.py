@@ -33,6 +33,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=POUR_BASELINE.total_env_steps)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     args = ap.parse_args()
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
@@ -45,7 +46,11 @@ def main() -> None:
     print(f"task {task}\nppo {cfg}\nmembers (w_t, seed) {members}", flush=True)
     t0 = time.perf_counter()
     res = train_population(
-        lambda n, s: BatchEnv(n, s, task), weights, [s for _, s in members], cfg, progress=False
+        lambda n, s: BatchEnv(n, s, task, threads=args.threads),
+        weights,
+        [s for _, s in members],
+        cfg,
+        progress=False,
     )
     print(
         f"trained {len(members)} policies x {cfg.num_updates * cfg.batch_size} env steps in "

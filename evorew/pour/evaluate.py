@@ -25,7 +25,7 @@ STILL_POURING_WINDOW = 0.5
 #: ... or a particle outside the glass moves faster than this at the end (m/s).
 SETTLED_SPEED = 0.15
 
-#: A controller maps (env, observation [N, obs_dim]) to actions [N, 7]; scripted ones may also
+#: A controller maps (env, observation [N, obs_dim]) to actions [N, A]; scripted ones may also
 #: set joint targets on the env directly and return zeros.
 Controller = Callable[[BatchEnv, np.ndarray], np.ndarray]
 
@@ -205,8 +205,10 @@ def evaluate(
     seed: int,
     config: TaskConfig | None = None,
     source: str = "policy",
+    threads: int = 1,
 ) -> list[EpisodeRecord]:
-    """Run a policy (observations [N, obs_dim] -> actions [N, 7]) for ``n_episodes`` episodes.
+    """Run a policy (observations [N, obs_dim] -> actions [N, A]) for ``n_episodes`` episodes
+    (``threads``: physics threads).
 
     All episodes run side by side in one batched env; episode ``i`` starts from the initial
     pose that ``seed`` gives simulation ``i``. Deterministic policies give identical records for
@@ -214,5 +216,5 @@ def evaluate(
     """
     if n_episodes < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    env = BatchEnv(n_episodes, seed=seed, config=config, autoreset=False)
+    env = BatchEnv(n_episodes, seed=seed, config=config, autoreset=False, threads=threads)
     return rollout(env, lambda _env, obs: policy(obs), seed, [source] * n_episodes)

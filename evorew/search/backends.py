@@ -87,9 +87,9 @@ class PPOBackend:
             steps = max(ppo.batch_size, int(round(ppo.total_env_steps * frac)))
             ppo = dataclasses.replace(ppo, total_env_steps=steps)
         init = [None if j.init is None else _load_checkpoint(j.init) for j in jobs]
-        task = settings.task
+        task, threads = settings.task, getattr(settings, "physics_threads", 1)
         result = train_population(
-            lambda n, seed: BatchEnv(n, seed, task),
+            lambda n, seed: BatchEnv(n, seed, task, threads=threads),
             np.array([j.weights for j in jobs], np.float32),
             [j.seed for j in jobs],
             ppo,
@@ -117,6 +117,7 @@ class PPOBackend:
             settings.eval_seed,
             settings.task,
             source=f"policy:{job.candidate}",
+            threads=getattr(settings, "physics_threads", 1),
         )
 
     def features(self, records: list[EpisodeRecord]) -> pd.DataFrame:

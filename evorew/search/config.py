@@ -105,6 +105,9 @@ class SearchConfig:
     """GPUs Ray reserves per chunk task."""
     max_in_flight: int = 0
     """Chunks run at once by the ray executor; 0 means as many as the cluster fits."""
+    physics_threads: int = 0
+    """Threads that step a chunk's simulations (``mujoco.batch``); 0: every CPU of this machine
+    with the local executor, ``ray_cpus_per_task`` in a Ray task. Results do not depend on it."""
     max_diverged_share: float = 0.1
     """A candidate fails when more than this share of its training episodes, or of its
     evaluation episodes, hit a physics divergence (the env resets those; a few are tolerated)."""
@@ -142,6 +145,7 @@ class SearchConfig:
         need(self.eval_episodes >= 1, "eval_episodes must be >= 1")
         need(self.population >= 1, "population must be >= 1")
         need(self.chunk_size >= 0, "chunk_size must be >= 0 (0 = population)")
+        need(self.physics_threads >= 0, "physics_threads must be >= 0 (0 = every CPU)")
         need(
             self.selection in SELECTIONS,
             f"selection must be one of {SELECTIONS}, got {self.selection!r}",

@@ -65,6 +65,7 @@ class ChunkSettings:
       fake: settings of the fake backend.
       max_diverged_share: the share of diverged training or evaluation episodes above which
         a candidate fails.
+      physics_threads: threads stepping the chunk's simulations (results do not depend on it).
     """
 
     task: TaskConfig
@@ -74,6 +75,7 @@ class ChunkSettings:
     backend: str = "ppo"
     fake: FakeBackendConfig = FakeBackendConfig()
     max_diverged_share: float = 0.1
+    physics_threads: int = 1
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -34,6 +34,15 @@ from evorew.search.store import RunStore
 
 
 # -- running -------------------------------------------------------------------------------------
+def physics_threads(config: SearchConfig) -> int:
+    """The physics threads of a chunk (``SearchConfig.physics_threads``, 0 resolved)."""
+    if config.physics_threads:
+        return config.physics_threads
+    if config.executor == "ray":
+        return max(1, int(round(config.ray_cpus_per_task)))
+    return max(1, os.cpu_count() or 1)
+
+
 def settings_of(config: SearchConfig) -> ChunkSettings:
     return ChunkSettings(
         config.task,
@@ -43,6 +52,7 @@ def settings_of(config: SearchConfig) -> ChunkSettings:
         config.backend,
         config.fake,
         config.max_diverged_share,
+        physics_threads(config),
     )
 
 
@@ -274,6 +284,7 @@ def run_explore(
 #: Config fields that :func:`resume` may change (where and how fast it runs, not what).
 RESUME_CHANGES = (
     "executor",
+    "physics_threads",
     "address",
     "max_in_flight",
     "ray_num_cpus",
