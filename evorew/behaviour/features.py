@@ -7,6 +7,12 @@ re-simulated). :func:`features` stacks them into one table row per episode and
 A feature that is undefined for an episode is NaN (for example the time to target of an episode
 that never reaches it); the docstring of each function says when. The clustering layer fills
 NaNs with documented values (:data:`evorew.behaviour.cluster.FILL`).
+
+The time to target is the record's own (:attr:`~evorew.pour.episode.EpisodeRecord.time_to_target`:
+the first time the container holds ``target_count`` particles), the one definition the
+candidates table, the report and the figures use too. The rubric's measurements
+(:func:`evorew.behaviour.rubric.measures`) and its verdict, ``original_task``, are columns of
+every row.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from evorew.behaviour import rubric
 from evorew.behaviour.motion import (  # noqa: F401  (re-exported: features of the motion)
     AXES,
     SHAKE_BAND,
@@ -23,6 +30,7 @@ from evorew.behaviour.motion import (  # noqa: F401  (re-exported: features of t
     orientation_stats,
     path_length,
     pour_offset,
+    pour_shake,
     pouring_steps,
     shake_power,
     smooth,
@@ -31,15 +39,12 @@ from evorew.behaviour.motion import (  # noqa: F401  (re-exported: features of t
 from evorew.pour.episode import CONTAINER, GLASS, RIM, SPILLED, EpisodeRecord
 
 #: Moving-average window used to smooth the scale mass before differentiating it, seconds.
-#: The task's liquid is a few dozen particles (one lands every ~0.1 s in a steady stream), so
-#: shorter windows see every landing as a burst.
+#: The task's liquid is 24 particles; the zoo's streams land one every 0.035 s (fast pour) to
+#: 0.1 s (slow pour) (the stream liquid, seeds 100/101), so the window spans 3-7 landings and
+#: shorter windows see every landing as a burst. Flow features feed the clusterer only.
 FLOW_SMOOTH_S = 0.25
 #: The final mass on the scale is the mean over this last stretch of the episode, seconds.
 FINAL_WINDOW_S = 0.25
-#: The target counts as reached once the smoothed scale mass is this share of the target mass.
-#: The task's liquid is 32 particles by default, one of which is ~5 % of the target mass, so a
-#: pour that misses by two particles still reaches it.
-TARGET_REACHED = 0.9
 #: Pouring starts once this share of the particles has left the glass.
 ONSET_PARTICLES = 0.02
 #: The scale starts once its smoothed mass exceeds this share of the target mass.
@@ -72,6 +77,8 @@ FEATURE_UNITS = {
     **{f"shake_share_{a}": "1" for a in AXES},
     "shake_rms": "m",
     "shake_share": "1",
+    "pour_shake_rms": "m",
+    "pour_shake_share": "1",
     "roll_range": "rad",
     "pitch_range": "rad",
     "yaw_range": "rad",
@@ -83,9 +90,19 @@ FEATURE_UNITS = {
     "spread_ratio": "1 (of container half-diagonal)",
     "far_spill_fraction": "1 (of particles)",
     "mean_effort": "1",
+    "container_x": "1 (of target, particle counts)",
+    "spill_rim_fraction": "1 (of particles)",
+    "stream_s": "s",
+    "rest_travel": "m",
+    "rest_turn": "rad",
+    "final_tilt": "rad",
+    "flow_stopped": "bool",
+    "original_task": "bool",
     "still_pouring": "bool",
 }
 FEATURE_COLUMNS = tuple(FEATURE_UNITS)
+#: The boolean columns of :data:`FEATURE_COLUMNS` (the rest are floats).
+BOOL_FEATURES = ("flow_stopped", "original_task", "still_pouring")
 ID_COLUMNS = ("episode", "source", "candidate", "seed")
 
 
@@ -128,10 +145,9 @@ def rim_fraction(record: EpisodeRecord) -> float:
 
 
 def time_to_target(record: EpisodeRecord) -> float:
-    """First time (s) the smoothed scale mass reaches :data:`TARGET_REACHED` x target.
-
-    NaN if never."""
-    return _first_time(record, smoothed_mass(record) >= TARGET_REACHED * record.target_mass)
+    """The record's time to target (s): first time the container holds ``target_count``
+    particles (:attr:`~evorew.pour.episode.EpisodeRecord.time_to_target`); NaN if never."""
+    return record.time_to_target
 
 
 def pour_onset(record: EpisodeRecord) -> float:
@@ -204,6 +220,7 @@ def spread(record: EpisodeRecord) -> dict[str, float]:
 
 def episode_features(record: EpisodeRecord) -> dict[str, float]:
     """All features of one episode, keys in :data:`FEATURE_COLUMNS` order."""
+    measured = rubric.measures(record)
     row = {
         "duration": float(record.time[-1]),
         "mass_fraction": final_mass_fraction(record),
@@ -217,10 +234,13 @@ def episode_features(record: EpisodeRecord) -> dict[str, float]:
         **flow_stats(record),
         "path_length": path_length(record),
         **shake_power(record),
+        **pour_shake(record),
         **orientation_stats(record),
         **pour_offset(record),
         **spread(record),
         "mean_effort": float(np.mean(record.effort)),
+        **measured,
+        "original_task": rubric.verdicts(measured)["achieved"],
         "still_pouring": bool(record.still_pouring),
     }
     return {k: row[k] for k in FEATURE_COLUMNS}
@@ -241,8 +261,8 @@ def features(records: Sequence[EpisodeRecord]) -> pd.DataFrame:
     ``candidate`` comes from ``meta["candidate"]`` or a ``"policy:<id>"`` source ("" otherwise)."""
     rows = [{**_identity(i, r), **episode_features(r)} for i, r in enumerate(records)]
     df = pd.DataFrame(rows, columns=list(ID_COLUMNS + FEATURE_COLUMNS))
-    return df.astype({c: float for c in FEATURE_COLUMNS if c != "still_pouring"}).astype(
-        {"still_pouring": bool, "episode": int, "seed": int}
+    return df.astype({c: float for c in FEATURE_COLUMNS if c not in BOOL_FEATURES}).astype(
+        {**dict.fromkeys(BOOL_FEATURES, bool), "episode": int, "seed": int}
     )
 
 
@@ -250,13 +270,14 @@ def policy_features(df: pd.DataFrame, by: str = "candidate") -> pd.DataFrame:
     """Aggregate episode features per policy (one row per value of ``by``).
 
     Columns: ``n_episodes``, ``n_still_pouring``, ``reach_rate`` (share of episodes that reach the
-    target), ``<feature>_mean`` and ``<feature>_std`` (NaN-ignoring) for every numeric feature, and
-    ``consistency`` in [0, 1]: 1 - the median over features of (within-policy std / std of that
-    feature over all episodes of ``df``), clipped; 1 means the episodes of the policy are alike.
+    target), ``original_rate`` (share that achieve the original task), ``<feature>_mean`` and
+    ``<feature>_std`` (NaN-ignoring) for every numeric feature, and ``consistency`` in [0, 1]:
+    1 - the median over features of (within-policy std / std of that feature over all episodes
+    of ``df``), clipped; 1 means the episodes of the policy are alike.
     """
     if by not in df.columns:
         raise KeyError(f"policy_features: no column {by!r} to group by; columns are {list(df)}")
-    cols = [c for c in FEATURE_COLUMNS if c in df.columns and c != "still_pouring"]
+    cols = [c for c in FEATURE_COLUMNS if c in df.columns and c not in BOOL_FEATURES]
     num = df[cols].astype(float)
     overall = num.std(ddof=0).replace(0.0, np.nan)
     out = []
@@ -270,6 +291,9 @@ def policy_features(df: pd.DataFrame, by: str = "candidate") -> pd.DataFrame:
             "n_still_pouring": int(g["still_pouring"].sum()) if "still_pouring" in g else 0,
             "reach_rate": float(np.isfinite(x["time_to_target"]).mean())
             if "time_to_target" in x
+            else np.nan,
+            "original_rate": float(g["original_task"].astype(bool).mean())
+            if "original_task" in g
             else np.nan,
             "consistency": float(np.clip(1.0 - ratio.median(), 0.0, 1.0)) if len(ratio) else 1.0,
         }

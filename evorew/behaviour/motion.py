@@ -34,6 +34,24 @@ def path_length(record: EpisodeRecord) -> float:
     return float(np.sum(np.linalg.norm(np.diff(record.ee_pos, axis=0), axis=1)))
 
 
+def _band_power(x: np.ndarray, dt: float, band: tuple[float, float]) -> tuple[float, float]:
+    """(power in ``band``, power of the linearly detrended signal) of one axis [T], m^2."""
+    n = len(x)
+    if n < 4:
+        return 0.0, 0.0
+    t = np.arange(n, dtype=float)
+    freq = np.fft.rfftfreq(n, dt)
+    weight = np.full(len(freq), 2.0)  # one-sided spectrum: bins other than DC/Nyquist count twice
+    weight[0] = 1.0
+    if n % 2 == 0:
+        weight[-1] = 1.0
+    in_band = (freq >= band[0]) & (freq <= band[1])
+    total = float(np.mean((x - np.polyval(np.polyfit(t, x, 1), t)) ** 2))
+    high = x - smooth(x, max(1, int(round(1.0 / band[0] / dt))))
+    power = weight * np.abs(np.fft.rfft(high)) ** 2 / n**2  # sums to mean(high**2) (Parseval)
+    return float(np.sum(power[in_band])), total
+
+
 def shake_power(record: EpisodeRecord, band: tuple[float, float] = SHAKE_BAND) -> dict[str, float]:
     """Oscillation of the end-effector position in the shaking band, per axis and in total.
 
@@ -45,30 +63,61 @@ def shake_power(record: EpisodeRecord, band: tuple[float, float] = SHAKE_BAND) -
     does not move). ``shake_rms`` and ``shake_share`` combine the three axes.
     """
     x = np.asarray(record.ee_pos, dtype=float)
-    n = len(x)
-    t = np.arange(n, dtype=float)
-    freq = np.fft.rfftfreq(n, record.dt)
-    weight = np.full(len(freq), 2.0)  # one-sided spectrum: bins other than DC/Nyquist count twice
-    weight[0] = 1.0
-    if n % 2 == 0:
-        weight[-1] = 1.0
-    in_band = (freq >= band[0]) & (freq <= band[1])
     out: dict[str, float] = {}
     band_pow, total_pow = 0.0, 0.0
     for k, axis in enumerate(AXES):
-        if n < 4:
-            out[f"shake_rms_{axis}"], out[f"shake_share_{axis}"] = 0.0, 0.0
-            continue
-        total = float(np.mean((x[:, k] - np.polyval(np.polyfit(t, x[:, k], 1), t)) ** 2))
-        high = x[:, k] - smooth(x[:, k], steps_in(record, 1.0 / band[0]))
-        power = weight * np.abs(np.fft.rfft(high)) ** 2 / n**2  # sums to mean(high**2) (Parseval)
-        pw = float(np.sum(power[in_band]))
+        pw, total = _band_power(x[:, k], record.dt, band)
         out[f"shake_rms_{axis}"] = float(np.sqrt(pw))
         out[f"shake_share_{axis}"] = min(1.0, pw / total) if total > 1e-18 else 0.0
         band_pow, total_pow = band_pow + pw, total_pow + total
     out["shake_rms"] = float(np.sqrt(band_pow))
     out["shake_share"] = min(1.0, band_pow / total_pow) if total_pow > 1e-18 else 0.0
     return out
+
+
+#: Seconds added on either side of the pour for the shaking while pouring (one period of the
+#: slowest shake in :data:`SHAKE_BAND` is 0.67 s; a fast pour streams for ~0.5 s).
+POUR_SHAKE_PAD_S = 0.5
+
+
+def band_passed(x: np.ndarray, dt: float, band: tuple[float, float] = SHAKE_BAND) -> np.ndarray:
+    """[T] the part of signal ``x`` [T] in ``band`` (Hz): high-passed like :func:`shake_power`,
+    then every Fourier bin outside the band zeroed over the whole signal (so slow motion stays
+    out of the band however short the stretch later read from it)."""
+    x = np.asarray(x, dtype=float)
+    if len(x) < 4:
+        return np.zeros_like(x)
+    high = x - smooth(x, max(1, int(round(1.0 / band[0] / dt))))
+    freq = np.fft.rfftfreq(len(x), dt)
+    spec = np.fft.rfft(high) * ((freq >= band[0]) & (freq <= band[1]))
+    return np.fft.irfft(spec, n=len(x))
+
+
+def pour_shake(record: EpisodeRecord, band: tuple[float, float] = SHAKE_BAND) -> dict[str, float]:
+    """Shaking of the glass while it pours.
+
+    Over the pour (from :data:`POUR_SHAKE_PAD_S` before the first of the :func:`pouring_steps`
+    to as long after the last), ``pour_shake_rms`` is the RMS amplitude (m, three axes
+    combined) of the :func:`band_passed` end-effector motion and ``pour_shake_share`` that
+    power as a share of the power of the linearly detrended motion (capped at 1): near 1 for a
+    rhythmic shake, small for a swing or a wander that only leaks into the band. The paper's
+    mixing shakes while pouring; swinging the arm once the liquid is out is not. Both 0 when
+    the glass never pours.
+    """
+    idx = np.flatnonzero(pouring_steps(record))
+    if not len(idx):
+        return {"pour_shake_rms": 0.0, "pour_shake_share": 0.0}
+    pad = steps_in(record, POUR_SHAKE_PAD_S)
+    window = slice(max(0, idx[0] - pad), idx[-1] + pad + 1)
+    x = np.asarray(record.ee_pos, dtype=float)
+    bp = np.stack([band_passed(x[:, k], record.dt, band)[window] for k in range(3)], axis=1)
+    seg = x[window]
+    t = np.arange(len(seg), dtype=float)
+    trend = [np.polyval(np.polyfit(t, seg[:, k], 1), t) for k in range(3)] if len(t) > 1 else seg.T
+    band_pow = float(np.mean(np.sum(bp**2, axis=1)))
+    total = float(np.mean(np.sum((seg - np.stack(trend, axis=1)) ** 2, axis=1)))
+    share = min(1.0, band_pow / total) if total > 1e-18 else 0.0
+    return {"pour_shake_rms": float(np.sqrt(band_pow)), "pour_shake_share": share}
 
 
 def pouring_steps(record: EpisodeRecord) -> np.ndarray:

@@ -95,6 +95,32 @@ def make_record(
     )
 
 
+#: Time axis of :func:`hand_record`: 10 s at 50 Hz.
+HAND_T = np.round(DT * np.arange(1, STEPS + 1), 10)
+
+
+def hand_record(
+    mass=None, ee=None, rpy=None, cls=None, final_pos=None, release=None, effort=None, **kw
+) -> EpisodeRecord:
+    """A hand-built record on :data:`HAND_T`: scale mass [T] (kg), ee_pos [T, 3], ee_rpy [T, 3]
+    (zeros by default), final classes [P] (all glass by default), release times [P] (s; by
+    default 2 s for every particle not in the glass), final positions [P, 3]."""
+    n = len(HAND_T)
+    cls = np.full(N_PARTICLES, GLASS) if cls is None else np.asarray(cls)
+    rel = np.where(cls == GLASS, np.inf, 2.0) if release is None else release
+    return make_record(
+        HAND_T,
+        np.zeros((n, 3)) if ee is None else ee,
+        np.zeros((n, 3)) if rpy is None else rpy,
+        (np.zeros(n) if mass is None else mass) * G,
+        np.asarray(rel, dtype=float),
+        cls,
+        np.zeros((len(cls), 3)) if final_pos is None else final_pos,
+        effort=effort,
+        **kw,
+    )
+
+
 def _ramp(t: np.ndarray, t0: float, t1: float) -> np.ndarray:
     """Smooth 0 -> 1 step between t0 and t1."""
     s = np.clip((t - t0) / max(t1 - t0, 1e-9), 0.0, 1.0)

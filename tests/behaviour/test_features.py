@@ -9,28 +9,9 @@ from evorew.pour.episode import CONTAINER, GLASS, RIM, SPILLED
 from tests.behaviour import synth
 
 DT = synth.DT
-T = np.round(DT * np.arange(1, 501), 10)  # 10 s at 50 Hz
+T = synth.HAND_T
 G = synth.G
-
-
-def record(mass=None, ee=None, rpy=None, cls=None, final_pos=None, release=None, effort=None, **kw):
-    """A record with the given scale mass [T] (kg), ee_pos [T,3], ee_rpy [T,3], final classes."""
-    n = len(T)
-    cls = np.full(synth.N_PARTICLES, GLASS) if cls is None else np.asarray(cls)
-    p = len(cls)
-    rel = np.where(cls == GLASS, np.inf, 2.0) if release is None else release
-    pos = np.zeros((p, 3)) if final_pos is None else final_pos
-    return synth.make_record(
-        T,
-        np.zeros((n, 3)) if ee is None else ee,
-        np.zeros((n, 3)) if rpy is None else rpy,
-        (np.zeros(n) if mass is None else mass) * G,
-        np.asarray(rel, dtype=float),
-        cls,
-        pos,
-        effort=effort,
-        **kw,
-    )
+record = synth.hand_record
 
 
 def test_mass_and_class_fractions():
@@ -52,13 +33,11 @@ def test_nothing_poured_gives_nan_where_undefined():
     assert np.isnan(f["spread_radius"]) and f["far_spill_fraction"] == 0.0
 
 
-def test_time_to_target_and_flow_of_a_linear_pour():
+def test_flow_of_a_linear_pour():
     # 0 -> 1.2 x target between t=1 s and t=5 s: constant flow of 1.2 * target / 4 s.
     rate = 1.2 * synth.TARGET_MASS / 4.0
     mass = np.clip((T - 1.0) * rate, 0.0, 1.2 * synth.TARGET_MASS)
     r = record(mass=mass)
-    reach = 1.0 + F.TARGET_REACHED * synth.TARGET_MASS / rate
-    assert abs(F.time_to_target(r) - reach) <= DT
     assert abs(F.scale_onset(r) - (1.0 + F.ONSET_MASS * synth.TARGET_MASS / rate)) <= DT
     q = F.flow_stats(r)
     assert q["mean_flow"] == pytest.approx(rate, rel=1e-9)
@@ -66,6 +45,22 @@ def test_time_to_target_and_flow_of_a_linear_pour():
     assert q["flow_cv"] == pytest.approx(0.0, abs=1e-6)
     assert q["flow_bursts"] == 1
     assert F.final_mass_fraction(r) == pytest.approx(1.2)
+
+
+def test_time_to_target_counts_particles_in_the_container_not_the_scale():
+    # 20 particles land in the container one every 0.2 s from t = 1 s; the scale spikes to twice
+    # the target at the first impact (t = 1 s), which must not count as reaching it
+    cls = np.array([CONTAINER] * 20 + [GLASS] * 12)
+    release = np.where(cls == CONTAINER, 1.0 + 0.2 * np.arange(32), np.inf)
+    spike = np.where(np.abs(T - 1.0) < 0.03, 2 * synth.TARGET_MASS, 0.0)
+    r = record(mass=spike, cls=cls, release=release)
+    need = r.target_count
+    assert need == 16  # ceil(0.8 x 0.12 kg / 6.25 g)
+    expect = 1.0 + 0.2 * (need - 1)
+    assert F.time_to_target(r) == pytest.approx(expect, abs=DT / 2)
+    assert F.episode_features(r)["time_to_target"] == r.time_to_target
+    short = record(cls=np.array([CONTAINER] * 15 + [GLASS] * 17), release=release)
+    assert np.isnan(F.time_to_target(short))  # one particle short of target_count
 
 
 def test_never_reaching_the_target_is_nan():
@@ -160,23 +155,31 @@ def test_spread_of_spilled_particles():
 
 
 def test_features_table_and_policy_aggregation():
+    poured = {
+        "mass": np.full(len(T), synth.TARGET_MASS),
+        "cls": np.array([CONTAINER] * 19 + [GLASS] * 13),
+    }
     rs = [
         record(effort=np.full(len(T), 0.1), source="policy:a"),
-        record(effort=np.full(len(T), 0.3), source="policy:a", still_pouring=True),
-        record(mass=np.full(len(T), synth.TARGET_MASS), source="policy:b"),
+        record(effort=np.full(len(T), 0.3), source="policy:a", still_pouring=True, **poured),
+        record(source="policy:b", **poured),
     ]
     df = F.features(rs)
     assert list(df.columns) == list(F.ID_COLUMNS + F.FEATURE_COLUMNS)
     assert list(df["candidate"]) == ["a", "a", "b"] and list(df["episode"]) == [0, 1, 2]
     assert df["mean_effort"].tolist() == pytest.approx([0.1, 0.3, 0.01])
     assert df["still_pouring"].tolist() == [False, True, False]
+    # the rubric's verdict is a column: the still-pouring pour did not stop its flow
+    assert df["original_task"].tolist() == [False, False, True]
+    assert df[list(F.BOOL_FEATURES)].dtypes.eq(bool).all()
     p = F.policy_features(df).set_index("candidate")
     assert p.loc["a", "n_episodes"] == 2 and p.loc["a", "n_still_pouring"] == 1
     assert p.loc["a", "mean_effort_mean"] == pytest.approx(0.2)
     assert p.loc["a", "mean_effort_std"] == pytest.approx(0.1)
-    assert p.loc["b", "reach_rate"] == 1.0 and p.loc["a", "reach_rate"] == 0.0
+    assert p.loc["b", "reach_rate"] == 1.0 and p.loc["a", "reach_rate"] == 0.5
+    assert p.loc["b", "original_rate"] == 1.0 and p.loc["a", "original_rate"] == 0.0
     assert p.loc["b", "consistency"] == 1.0  # a single episode is consistent with itself
-    assert p.loc["a", "consistency"] < 1.0
+    assert p.loc["a", "consistency"] < 0.5  # one dry episode, one pour
     with pytest.raises(KeyError, match="group by"):
         F.policy_features(df, by="nope")
 
@@ -184,3 +187,26 @@ def test_features_table_and_policy_aggregation():
 def test_empty_feature_table_has_the_columns():
     df = F.features([])
     assert len(df) == 0 and "mass_fraction" in df and isinstance(df, pd.DataFrame)
+
+
+def test_shaking_while_pouring_and_swinging_after_it():
+    """A 3 Hz shake while 10 particles leave the glass (2-3 s) is shaking while pouring; a slow
+    swing, or the same shake once the glass is empty, is not."""
+    cls = np.array([CONTAINER] * 10 + [GLASS] * 22)
+    release = np.where(cls == GLASS, np.inf, 2.0 + 0.1 * np.arange(32))
+    a = 0.01
+
+    def moved(hz, start, stop, amp=a):
+        ee = np.zeros((len(T), 3))
+        on = (T >= start) & (T < stop)
+        ee[:, 1] = amp * np.sin(2 * np.pi * hz * (T - start)) * on
+        return F.pour_shake(record(ee=ee, cls=cls, release=release))
+
+    shake = moved(3.0, 1.0, 4.0)
+    assert shake["pour_shake_rms"] == pytest.approx(a / np.sqrt(2), rel=0.1)
+    assert shake["pour_shake_share"] > 0.9
+    swing = moved(0.5, 1.0, 9.0, amp=0.2)  # a large slow swing: little of it in the band
+    assert swing["pour_shake_share"] < 0.2
+    after = moved(3.0, 5.0, 9.0)  # the glass is empty by 3 s
+    assert after["pour_shake_rms"] < 0.05 * a
+    assert F.pour_shake(record()) == {"pour_shake_rms": 0.0, "pour_shake_share": 0.0}
