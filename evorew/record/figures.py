@@ -158,7 +158,8 @@ def skill_figure(
 ) -> Figure:
     """End-effector position (x, y, z), orientation (roll, pitch, yaw) and scale force over
     time for one episode, like the paper's per-skill figures, with a storyboard image
-    (HxWx3 uint8 array or a PNG path) above them when given."""
+    (HxWx3 uint8 array or a PNG path) above them when given. The force plot marks the target
+    force and the record's time to target (``EpisodeRecord.time_to_target``)."""
     n_rows = 3 + (storyboard is not None)
     fig = _new_figure(6.4, 2.0 * n_rows + (0.8 if storyboard is not None else 0))
     ratios = ([2.2] if storyboard is not None else []) + [1, 1, 1]
@@ -182,6 +183,10 @@ def skill_figure(
         lw=1,
         label="target",
     )
+    if np.isfinite(record.time_to_target):  # the one time to target: counts in the container
+        axes[2].axvline(
+            record.time_to_target, color="tab:red", ls=":", lw=1, label="target in container"
+        )
     axes[2].set_ylabel("force [N]")
     axes[2].set_xlabel("time [s]")
     for ax in axes:

@@ -175,13 +175,12 @@ class FakeBackend:
     def features(self, records: list[EpisodeRecord]) -> pd.DataFrame:
         rows = []
         for i, r in enumerate(records):
-            hit = np.flatnonzero(r.scale_mass >= r.target_mass)
             rows.append(
                 {
                     "episode": i,
                     "mass_fraction": r.scale_mass[-1] / r.target_mass,
                     "spilled_fraction": r.final_fractions["spilled"],
-                    "time_to_target": r.time[hit[0]] if len(hit) else np.nan,
+                    "time_to_target": r.time_to_target,
                     "path_length": float(np.abs(np.diff(r.ee_pos, axis=0)).sum()),
                 }
             )

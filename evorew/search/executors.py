@@ -107,16 +107,14 @@ def summarise_records(records: list[EpisodeRecord]) -> dict[str, float]:
 
     * poured_mean: final scale mass / target mass (1 = exact target).
     * spilled_mean: final share of particles spilled (class ``spilled``).
-    * time_to_target_mean: first time (s) the scale mass reaches the target mass, mean over the
-      episodes that reach it; NaN if none does.
+    * time_to_target_mean: the records' time to target (s; ``EpisodeRecord.time_to_target``,
+      the first time the container holds ``target_count`` particles, the one definition the
+      features, the labels and the report use), mean over the episodes that reach it; NaN if
+      none does.
     """
     poured = [float(r.scale_mass[-1] / r.target_mass) for r in records]
     spilled = [r.final_fractions["spilled"] for r in records]
-    ttt = []
-    for r in records:
-        hit = np.flatnonzero(r.scale_mass >= r.target_mass)
-        if len(hit):
-            ttt.append(float(r.time[hit[0]]))
+    ttt = [r.time_to_target for r in records if np.isfinite(r.time_to_target)]
     return {
         "poured_mean": float(np.mean(poured)),
         "spilled_mean": float(np.mean(spilled)),
