@@ -1,9 +1,13 @@
-"""The label model: fitted clustering + cluster names + baseline time, saved and applied to runs.
+"""The label model: speed rule + fitted clustering + cluster names, saved and applied to runs.
 
-:func:`fit_label_model` clusters the episodes of a feature table and names every cluster by the
-rules of :mod:`evorew.behaviour.naming`; :meth:`LabelModel.apply` labels any feature table with
-the same clusters and names, so labels are comparable across runs; :func:`label` does both;
-:func:`policy_labels` turns episode labels into one label per policy (majority vote).
+:func:`fit_label_model` splits a feature table by the rubric (``original_task``, see
+:mod:`evorew.behaviour.rubric`): the original-task episodes are pours, named by the speed rule
+fitted on their times to target around the run's speed reference
+(:mod:`evorew.behaviour.speed`, :mod:`evorew.behaviour.reference`); the other episodes are
+clustered and every cluster is named by the rules of :mod:`evorew.behaviour.naming`.
+:meth:`LabelModel.apply` labels any feature table with the same boundaries, clusters and names,
+so labels are comparable across runs; :func:`label` does both; :func:`policy_labels` turns
+episode labels into one label per policy (majority vote).
 """
 
 from __future__ import annotations
@@ -22,10 +26,12 @@ import sklearn
 from evorew.behaviour import naming
 from evorew.behaviour.cluster import ClusterFit, fit_clusters
 from evorew.behaviour.features import ID_COLUMNS
+from evorew.behaviour.reference import SHIPPED_POLICY, choose_reference
+from evorew.behaviour.speed import SpeedReference, SpeedRule, fit_speed_rule
 from evorew.io import atomic_write_bytes
 
 MAGIC = b"EVOREW-LABEL-MODEL\n"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 LABEL_COLUMNS = ("cluster", "group", "excluded", "label", "label_class", "label_explanation")
 
 
@@ -33,47 +39,87 @@ class LabelModelError(ValueError):
     """A label model file is missing, corrupt, foreign or of an unsupported version."""
 
 
+def _need_rubric(df: pd.DataFrame) -> None:
+    missing = [c for c in ("original_task", "still_pouring", "time_to_target") if c not in df]
+    if missing:
+        raise ValueError(
+            f"feature table lacks {missing}; build it with evorew.behaviour.features.features"
+        )
+
+
+def _original(df: pd.DataFrame) -> np.ndarray:
+    """[N] bool: achieved the original task (and not still pouring)."""
+    return (
+        df["original_task"].astype(bool).to_numpy() & ~df["still_pouring"].astype(bool).to_numpy()
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class LabelModel:
     """Everything needed to label new episodes like the fitted ones.
 
     Attributes:
-      fit: the fitted clustering (scaler, PCA, clusterer, cluster centres).
-      families: cluster -> name, or :data:`naming.POUR` for a pour cluster whose episodes are
-        named "fast/base/slow pour" by their own time to target, or :data:`naming.PER_EPISODE`
-        for a cluster too small to name (fewer than :data:`naming.MIN_CLUSTER_SIZE` episodes),
-        whose episodes are named one by one by the same rules.
+      speed: the fitted speed rule (reference pour and fast / slow boundaries, seconds).
+      fit: the clustering of the fitted episodes that missed the original task (scaler, PCA,
+        clusterer, cluster centres); None when every fitted episode achieved it.
+      families: cluster -> name, or :data:`naming.PER_EPISODE` for a cluster too small to name
+        (fewer than :data:`naming.MIN_CLUSTER_SIZE` episodes), whose episodes are named one by
+        one by the same rules.
       centroids: cluster -> centroid features (see :func:`naming.centroid`), for explanations.
-      baseline_time: time to target (s) of a base pour; NaN when no cluster pours.
-      explanations: name key ("<cluster>" or "<cluster>/<speed label>") -> one-line explanation.
-      info: JSON metadata (method, seed, fitted episode count, sklearn version, created time).
+      explanations: cluster (as a string) -> one-line explanation of its name.
+      info: JSON metadata (method, seed, counts, speed reference and the references skipped,
+        sklearn version, created time).
     """
 
-    fit: ClusterFit
+    speed: SpeedRule
+    fit: ClusterFit | None
     families: dict[int, str]
     centroids: dict[int, dict[str, float]]
-    baseline_time: float
     explanations: dict[str, str]
     info: dict
 
+    @property
+    def baseline_time(self) -> float:
+        """The speed reference's time to target, s (NaN when the fitted run had no pour)."""
+        return self.speed.reference.time_s
+
     def apply(self, df: pd.DataFrame) -> pd.DataFrame:
         """Label a feature table (from :func:`features`): its identity columns plus
-        :data:`LABEL_COLUMNS`. ``cluster`` is the clusterer's cluster; ``group`` is the named
-        group: the cluster, or the speed label for the episodes of any pour cluster.
-        Still-pouring episodes get label and group "excluded" and cluster -1."""
+        :data:`LABEL_COLUMNS`. Still-pouring episodes are "excluded"; original-task episodes
+        are pours named by the speed rule (``group`` is the speed label, ``cluster`` -1); the
+        others get the clusterer's ``cluster`` and its name (``group`` is the cluster).
+        When the model has no speed rule (no pour when it was fitted), the pours of ``df`` are
+        named against their own median."""
+        _need_rubric(df)
         out = df[[c for c in ID_COLUMNS if c in df]].copy()
-        excluded = df["still_pouring"].astype(bool).to_numpy() if len(df) else np.zeros(0, bool)
-        clusters = np.full(len(df), -1, dtype=int)
-        keep = ~excluded
-        if keep.any():
-            clusters[keep] = self.fit.predict(df[keep])
+        n = len(df)
+        excluded = df["still_pouring"].astype(bool).to_numpy() if n else np.zeros(0, bool)
+        original = _original(df) if n else np.zeros(0, bool)
+        rest = ~excluded & ~original
+        clusters = np.full(n, -1, dtype=int)
+        if rest.any() and self.fit is not None:
+            clusters[rest] = self.fit.predict(df[rest])
+        rule = self.speed
+        if original.any() and not rule.defined:
+            times = df.loc[original, "time_to_target"].to_numpy(dtype=float)
+            ref = SpeedReference(float(np.median(times)), "run median", f"{len(times)} pours")
+            rule = fit_speed_rule(times, ref)
         labels, explanations, groups = [], [], []
-        for i in range(len(df)):
-            lab, why = self._name(int(clusters[i]), df.iloc[i], bool(excluded[i]))
+        for i in range(n):
+            row = df.iloc[i]
+            if excluded[i]:
+                lab, why = naming.EXCLUDED, "excluded: still pouring when the episode ended"
+                group = lab
+            elif original[i]:
+                lab = rule.label(float(row["time_to_target"]))
+                why = naming.explain_pour(lab, naming.row_centroid(row), rule)
+                group = lab
+            else:
+                lab, why, per_episode = self._name_other(int(clusters[i]), row)
+                group = lab if per_episode else str(clusters[i])
             labels.append(lab)
             explanations.append(why)
-            pour = self.families.get(int(clusters[i])) in (naming.POUR, naming.PER_EPISODE)
-            groups.append(lab if excluded[i] or pour else str(clusters[i]))
+            groups.append(group)
         out["cluster"] = clusters
         out["group"] = groups
         out["excluded"] = excluded
@@ -84,26 +130,14 @@ class LabelModel:
         out["label_explanation"] = explanations
         return out
 
-    def _name(self, cluster: int, row: pd.Series, excluded: bool) -> tuple[str, str]:
-        if excluded:
-            return naming.EXCLUDED, "excluded: still pouring when the episode ended"
-        fam = self.families.get(cluster, naming.NO_POLICY)
+    def _name_other(self, cluster: int, row: pd.Series) -> tuple[str, str, bool]:
+        """(label, explanation, named per episode) of an episode that missed the task."""
+        fam = self.families.get(cluster, naming.PER_EPISODE)
         if fam == naming.PER_EPISODE:
             c = naming.row_centroid(row)
-            fam = naming.family(c) or naming.NO_POLICY
-            lab = (
-                naming.speed(c["time_to_target"], self.baseline_time) if fam == naming.POUR else fam
-            )
-            return lab, naming.explain(lab, c, self.baseline_time)
-        if fam != naming.POUR:
-            return fam, self.explanations.get(str(cluster), fam)
-        t = row["time_to_target"] if np.isfinite(row["time_to_target"]) else np.nan
-        lab = naming.speed(t, self.baseline_time)
-        key = f"{cluster}/{lab}"
-        why = self.explanations.get(key)
-        if why is None:
-            why = naming.explain(lab, {k: row[k] for k in row.index}, self.baseline_time)
-        return lab, why
+            lab = naming.family(c) or naming.NO_POLICY
+            return lab, naming.explain(lab, c), True
+        return fam, self.explanations.get(str(cluster), fam), False
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -111,7 +145,6 @@ class LabelModel:
         path = Path(path)
         header = {"kind": "evorew.LabelModel", "version": FORMAT_VERSION, **self.info}
         header["names"] = {str(k): v for k, v in self.families.items()}
-        header["baseline_time"] = None if np.isnan(self.baseline_time) else self.baseline_time
         blob = MAGIC + json.dumps(header).encode() + b"\n" + pickle.dumps(self, protocol=5)
         return atomic_write_bytes(path, blob)
 
@@ -150,67 +183,70 @@ def fit_label_model(
     method: str = "gmm",
     k: int | None = None,
     seed: int = 0,
-    baseline_time: float | None = None,
+    reference: float | SpeedReference | None = None,
+    task=None,
+    policy: str | os.PathLike | None = SHIPPED_POLICY,
     **cluster_kwargs,
 ) -> LabelModel:
-    """Cluster the non-excluded episodes of ``df`` and name the clusters.
+    """Fit the speed rule on the original-task episodes of ``df`` and cluster and name the
+    others (still-pouring episodes are left out).
 
-    ``baseline_time`` (s) is the time to target of a base pour; ``None`` takes the median time
-    to target of the episodes in pour clusters. ValueError when every episode is still pouring.
+    ``reference`` is the base pour's time to target (s, or a :class:`SpeedReference`); ``None``
+    chooses it (:func:`~evorew.behaviour.reference.choose_reference`): the episodes of the
+    ``baseline_config`` column, else the shipped baseline ``policy``'s stored measurement when
+    ``task`` (the run's TaskConfig or its dict) matches it, else the median pour of ``df``.
+    ValueError when every episode is still pouring.
     """
-    if baseline_time is not None and not baseline_time > 0:
-        raise ValueError(f"baseline_time must be a positive number of seconds, got {baseline_time}")
+    _need_rubric(df)
+    notes: list[str] = []
+    if isinstance(reference, SpeedReference):
+        ref = reference
+    elif reference is not None:
+        if not (isinstance(reference, (int, float)) and reference > 0):
+            raise ValueError(f"reference must be a positive number of seconds, got {reference}")
+        ref = SpeedReference(float(reference), "given")
     keep = df[~df["still_pouring"].astype(bool)].reset_index(drop=True)
     if len(keep) == 0:
         raise ValueError(
             f"all {len(df)} episodes are still pouring at the end; nothing to fit a label model on"
         )
-    fit = fit_clusters(keep, method, k, seed, **cluster_kwargs)
-    centroids = {c: naming.centroid(keep[fit.labels == c], keep) for c in range(fit.k)}
-    families = {c: naming.family(cen) for c, cen in centroids.items()}
-    pouring = np.isin(
-        fit.labels,
-        [
-            c
-            for c, f in families.items()
-            if f == naming.POUR and centroids[c]["size"] >= naming.MIN_CLUSTER_SIZE
-        ],
-    )
-    if baseline_time is None:
-        times = keep.loc[pouring, "time_to_target"].to_numpy(dtype=float)
-        times = times[np.isfinite(times)]
-        baseline_time = float(np.median(times)) if len(times) else float("nan")
+    if reference is None:
+        ref, notes = choose_reference(keep, task, policy)
+    original = _original(keep)
+    speed = fit_speed_rule(keep.loc[original, "time_to_target"].to_numpy(dtype=float), ref)
+    rest = keep[~original].reset_index(drop=True)
+    fit, families, centroids, explanations = None, {}, {}, {}
+    if len(rest):
+        fit = fit_clusters(rest, method, k, seed, **cluster_kwargs)
+        centroids = {c: naming.centroid(rest[fit.labels == c], rest) for c in range(fit.k)}
     novel = 0
-    explanations: dict[str, str] = {}
-    for c in range(fit.k):
-        cen = centroids[c]
+    for c, cen in centroids.items():
         if cen["size"] < naming.MIN_CLUSTER_SIZE:
             families[c] = naming.PER_EPISODE
             continue
-        if families[c] == "":
-            ok = cen["size"] >= naming.NOVEL_MIN_SIZE
-            ok = ok and cen["consistency"] >= naming.NOVEL_CONSISTENCY
-            if ok:
+        fam = naming.family(cen)
+        if fam == "":
+            coherent = cen["size"] >= naming.NOVEL_MIN_SIZE
+            if coherent and cen["consistency"] >= naming.NOVEL_CONSISTENCY:
                 novel += 1
-            families[c] = f"novel-{novel}" if ok else naming.NO_POLICY
-        if families[c] == naming.POUR:
-            sub = keep[fit.labels == c]
-            speeds = np.array([naming.speed(t, baseline_time) for t in sub["time_to_target"]])
-            for lab in sorted(set(speeds)):
-                sc = naming.centroid(sub[speeds == lab], keep)
-                explanations[f"{c}/{lab}"] = naming.explain(lab, sc, baseline_time)
-        else:
-            why = naming.standout(cen, keep) if families[c].startswith("novel-") else ""
-            explanations[str(c)] = naming.explain(families[c], cen, baseline_time, why)
+                fam = f"novel-{novel}"
+            else:
+                fam = naming.NO_POLICY
+        families[c] = fam
+        why = naming.standout(cen, keep) if fam.startswith("novel-") else ""
+        explanations[str(c)] = naming.explain(fam, cen, why)
     info = {
         "method": method,
         "seed": seed,
-        "k": fit.k,
+        "k": fit.k if fit is not None else 0,
         "n_fit_episodes": len(keep),
+        "n_original": int(original.sum()),
+        "speed": speed.to_dict(),
+        "reference_notes": notes,
         "sklearn_version": sklearn.__version__,
         "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
-    return LabelModel(fit, families, centroids, float(baseline_time), explanations, info)
+    return LabelModel(speed, fit, families, centroids, explanations, info)
 
 
 def label(df: pd.DataFrame, model: LabelModel | None = None, **fit_kwargs) -> pd.DataFrame:
@@ -219,7 +255,7 @@ def label(df: pd.DataFrame, model: LabelModel | None = None, **fit_kwargs) -> pd
     if model is None:
         if len(df) == 0 or df["still_pouring"].astype(bool).all():
             out = df[[c for c in ID_COLUMNS if c in df]].copy()
-            out["cluster"], out["excluded"] = -1, True
+            out["cluster"], out["group"], out["excluded"] = -1, naming.EXCLUDED, True
             out["label"], out["label_class"] = naming.EXCLUDED, "none"
             out["label_explanation"] = "excluded: still pouring when the episode ended"
             return out

@@ -1,30 +1,41 @@
-"""Names for clusters of episodes: rules over interpretable centroid features.
+"""Names of episodes: the rubric decides "original task", rules over features name the rest.
 
-A cluster's centroid is the NaN-ignoring median of its episodes' features (plus its size, its
-reach rate and its consistency). The rules below are checked in order; the first that matches
-names the cluster. Thresholds are the named module constants.
+1. **Original task** (the paper: "policy immediately useful for the original pouring task,
+   labelled by the characteristic of execution"): an episode that achieves the rubric of
+   :mod:`evorew.behaviour.rubric` (accurate 0.8-1.3 x target, <= 15 % spilled or on the rim,
+   flow stopped, glass at rest at the end) is a pour, named "fast pour" / "base pour" /
+   "slow pour" by its time to target against the run's speed reference
+   (:mod:`evorew.behaviour.speed`). No other episode is ever named a pour.
+2. **The rest** ("potential for other tasks" or "no policy") are clustered, and each cluster is
+   named by its centroid (the NaN-ignoring median of its episodes' features, plus its size and
+   consistency); the first rule that matches names it:
 
-1. "no policy": less than :data:`NO_POUR_MAX` of the liquid left the glass.
-2. "watering": the glass turns about the vertical while pouring (twist >= :data:`TWIST_MIN`)
-   and liquid lands outside the container (spilled >= :data:`TWIST_SPILL_MIN` of the poured
-   liquid), or much of the poured liquid is spilled (>= :data:`WATER_SPILL_MIN`) and spread wide
-   (spread ratio >= :data:`WATER_SPREAD_MIN`). A glass that turns but pours everything into
-   the container is a pour.
-3. "mixing": the glass shakes (band RMS >= :data:`SHAKE_RMS_MIN`) while most of the poured
-   liquid (>= :data:`MIX_INSIDE_MIN`) lands in the container.
-4. "rim cleaning": at least :data:`RIM_MIN` of the poured liquid lands on the rim band.
-5. pour (the original task): the target is reached in at least :data:`POUR_REACH_MIN` of the
-   episodes with at most :data:`POUR_SPILL_MAX` of the poured liquid spilled. Each episode of a
-   pour cluster is then "fast pour" / "base pour" / "slow pour" by its time to target relative to
-   the baseline time (faster than (1 - :data:`SPEED_MARGIN`) x baseline, within, or slower).
-6. otherwise "novel-<n>" for a coherent cluster (at least :data:`NOVEL_MIN_SIZE` episodes and
-   consistency >= :data:`NOVEL_CONSISTENCY`), else "no policy".
+   a. "no policy": less than :data:`NO_POUR_MAX` of the liquid left the glass.
+   b. "watering": the glass turns about the vertical while pouring (twist >=
+      :data:`TWIST_MIN`) and liquid lands outside the container (spilled >=
+      :data:`TWIST_SPILL_MIN` of the poured liquid), or much of the poured liquid is spilled
+      (>= :data:`WATER_SPILL_MIN`) and spread wide (spread ratio >= :data:`WATER_SPREAD_MIN`).
+   c. "mixing": the glass shakes while pouring (band RMS over the pour, ``pour_shake_rms``, >=
+      :data:`SHAKE_RMS_MIN`, and most of the motion in the band, ``pour_shake_share`` >=
+      :data:`SHAKE_SHARE_MIN`) and most of the poured liquid (>= :data:`MIX_INSIDE_MIN`) lands
+      in the container; a swing or a wander that leaks into the band, or swinging the arm once
+      the liquid is out, is not mixing.
+   d. "rim cleaning": at least :data:`RIM_MIN` of the poured liquid lands on the rim band and at
+      most :data:`RIM_INSIDE_MAX` in the container (more is a sloppy pour, not a rim cleaner).
+   e. otherwise "novel-<n>" for a coherent cluster (at least :data:`NOVEL_MIN_SIZE` episodes
+      and consistency >= :data:`NOVEL_CONSISTENCY`), explained by what it missed of the
+      original task and its standout features; else "no policy" (the paper: "could not be
+      linked to the use for any immediately identifiable tasks").
 
-The thresholds were set from the scripted skill zoo's fit split (seed 100; the reported test
-split is another seed): scripted pours shake <= 4 mm RMS and mixing >= 6 mm; pours turn the
-glass <= 0.023 rad about the vertical (heading of the glass axis) and watering >= 0.16 rad;
-pours put <= 5 % of the poured liquid on the rim and rim pours 8-33 %; base pours reach the
-target within about 20 % of the median time of the pours, fast and slow ones outside 35 %.
+The thresholds were checked on the scripted skill zoo's development splits (seeds 100/101, in
+the zoo's ranges and in ranges widened by half their width on each side; the reported test
+splits are other seeds): while pouring, pours shake <= 0.3 mm RMS, rim pours <= 2 mm and
+mixing 4.7-27 mm, with 76-100 % of the motion in the band (random-action flailing: 11-13 mm at
+8-14 %); watering turns the glass axis >= 0.34 rad about the vertical and spills
+>= 58 % of the poured liquid at >= 1.87 container half-diagonals, while mixing spills <= 21 %
+and random-action flailing <= 19 % (which turns the glass by up to 0.58 rad); rim pours put
+>= 29 % of the poured liquid on the rim band and <= 58 % in the container, random-action
+flailing 69-91 % in the container (ranges widened by 1.0 included for these two).
 """
 
 from __future__ import annotations
@@ -32,20 +43,21 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from evorew.behaviour import rubric
 from evorew.behaviour.cluster import CLUSTER_FEATURES, FILL
 from evorew.behaviour.features import SHAKE_BAND
+from evorew.behaviour.speed import SpeedRule
 
 NO_POUR_MAX = 0.05  # share of the liquid
-SHAKE_RMS_MIN = 0.005  # m, RMS in the shaking band
+SHAKE_RMS_MIN = 0.003  # m, RMS in the shaking band while pouring (pour_shake_rms)
+SHAKE_SHARE_MIN = 0.35  # share of the motion while pouring that is in the band
 MIX_INSIDE_MIN = 0.5  # share of the poured liquid in the container
 TWIST_MIN = 0.08  # rad, range of the glass axis's heading while pouring
-TWIST_SPILL_MIN = 0.15  # share of the poured liquid spilled, for a twist to be watering
+TWIST_SPILL_MIN = 0.3  # share of the poured liquid spilled, for a twist to be watering
 WATER_SPILL_MIN = 0.3  # share of the poured liquid spilled
 WATER_SPREAD_MIN = 1.8  # spread ratio (container half-diagonals)
 RIM_MIN = 0.1  # share of the poured liquid on the rim band
-POUR_REACH_MIN = 0.5  # share of episodes that reach the target
-POUR_SPILL_MAX = 0.2  # share of the poured liquid spilled
-SPEED_MARGIN = 0.25  # relative to the baseline time to target
+RIM_INSIDE_MAX = 0.65  # largest share of the poured liquid in the container for rim cleaning
 NOVEL_MIN_SIZE = 3  # episodes
 NOVEL_CONSISTENCY = 0.3
 #: Clusters with fewer episodes are not named as a whole; each episode is named by the rules
@@ -58,7 +70,8 @@ OTHER = ("rim cleaning", "mixing", "watering")
 NO_POLICY = "no policy"
 #: Label of episodes left out because the liquid was still moving at the end (paper, Sec. 2.4).
 EXCLUDED = "excluded"
-POUR = "pour"  # family name of clusters whose episodes are subdivided by speed
+#: Group of the original-task episodes (named by speed, not by cluster).
+POUR = "pour"
 
 
 def label_class(label: str) -> str:
@@ -77,6 +90,7 @@ def centroid(df: pd.DataFrame, reference: pd.DataFrame | None = None) -> dict[st
     within ``reference``), clipped to [0, 1] (1 when no reference or a single episode)."""
     num = df.select_dtypes("number")
     c = {k: float(v) for k, v in num.median(skipna=True).items()}
+    c.update({k: float(v) for k, v in df.select_dtypes("bool").mean().items()})  # shares
     c["size"] = float(len(df))
     c["reach_rate"] = float(np.isfinite(df["time_to_target"]).mean()) if len(df) else 0.0
     c["consistency"] = 1.0
@@ -92,7 +106,7 @@ def row_centroid(row) -> dict[str, float]:
     """The centroid of a single episode (a feature-table row): its numeric features, size 1."""
     c = {}
     for k, v in dict(row).items():
-        if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        if isinstance(v, (int, float, np.integer, np.floating, bool, np.bool_)):
             c[k] = float(v)
     c["size"], c["consistency"] = 1.0, 1.0
     c["reach_rate"] = float(np.isfinite(c.get("time_to_target", np.nan)))
@@ -104,7 +118,8 @@ def _share(num: float, den: float) -> float:
 
 
 def family(c: dict[str, float]) -> str:
-    """Rule-based family of a centroid: a label of rules 1-4, :data:`POUR`, or "" (rule 6)."""
+    """Rule-based name of a centroid of episodes that missed the original task: a label of
+    rules 2a-2d, or "" (rule 2e: novel or no policy, decided on the whole cluster)."""
     poured = c.get("poured_fraction", 0.0)
     if not poured >= NO_POUR_MAX:
         return NO_POLICY
@@ -114,42 +129,48 @@ def family(c: dict[str, float]) -> str:
     wide = spilled >= WATER_SPILL_MIN and spread >= WATER_SPREAD_MIN
     if (c.get("twist", 0.0) >= TWIST_MIN and spilled >= TWIST_SPILL_MIN) or wide:
         return "watering"
-    if c.get("shake_rms", 0.0) >= SHAKE_RMS_MIN and inside >= MIX_INSIDE_MIN:
+    shakes = c.get("pour_shake_rms", 0.0) >= SHAKE_RMS_MIN
+    if shakes and c.get("pour_shake_share", 0.0) >= SHAKE_SHARE_MIN and inside >= MIX_INSIDE_MIN:
         return "mixing"
-    if np.nan_to_num(c.get("rim_fraction", 0.0)) >= RIM_MIN:
+    if np.nan_to_num(c.get("rim_fraction", 0.0)) >= RIM_MIN and inside <= RIM_INSIDE_MAX:
         return "rim cleaning"
-    if c.get("reach_rate", 0.0) >= POUR_REACH_MIN and spilled <= POUR_SPILL_MAX:
-        return POUR
     return ""
-
-
-def speed(time_to_target: float, baseline: float) -> str:
-    """The speed label ("fast pour", "base pour", "slow pour") of a time to target in s.
-
-    NaN (never reached) counts as slow."""
-    if not np.isfinite(time_to_target) or time_to_target > baseline * (1 + SPEED_MARGIN):
-        return "slow pour"
-    if time_to_target < baseline * (1 - SPEED_MARGIN):
-        return "fast pour"
-    return "base pour"
 
 
 def _pct(x: float) -> str:
     return f"{100 * max(0.0, float(np.nan_to_num(x))):.0f}%"  # tare noise can go below 0
 
 
-def explain(label: str, c: dict[str, float], baseline: float, standout: str = "") -> str:
-    """One line saying why a centroid ``c`` got ``label``."""
+def explain_pour(label: str, c: dict[str, float], rule: SpeedRule) -> str:
+    """One line saying why an original-task episode (or centroid) ``c`` is ``label``."""
+    t, ref = c.get("time_to_target", np.nan), rule.reference
+    base = f"base {ref.time_s:.1f} s from {ref.source}"
+    if rule.defined:
+        base += f"; fast < {rule.fast_below:.1f} s, slow > {rule.slow_above:.1f} s"
+    return (
+        f"{label}: original task (fills {c.get('container_x', np.nan):.2f}x the target, "
+        f"{_pct(c.get('spill_rim_fraction'))} spilled or on the rim, flow stopped, glass at "
+        f"rest); target in the container at {t:.1f} s ({base})"
+    )
+
+
+def explain(label: str, c: dict[str, float], standout: str = "") -> str:
+    """One line saying why a centroid ``c`` of episodes that missed the original task got
+    ``label`` (a name of rules 2a-2e), ending with what they missed of the original task."""
+    dry = not c.get("poured_fraction", 0.0) >= NO_POUR_MAX  # nothing to judge
+    missed = "" if dry or any(k not in c for k in rubric.MEASURED) else rubric.shortfall(c)
+    tail = f"; misses the original task: {missed}" if missed else ""
+    return _explain(label, c, standout) + tail
+
+
+def _explain(label: str, c: dict[str, float], standout: str) -> str:
     head = f"{label}: "
     poured = c.get("poured_fraction", 0.0)
-    if label in ORIGINAL:
-        t = c.get("time_to_target", np.nan)
-        when = f"reaches target at {t:.1f} s" if np.isfinite(t) else "reaches target late"
-        return head + f"{when} (base {baseline:.1f} s), spill {_pct(c.get('spilled_fraction'))}"
     if label == "mixing":
         return head + (
-            f"shakes {1000 * c['shake_rms']:.1f} mm RMS at {SHAKE_BAND[0]:g}-{SHAKE_BAND[1]:g} Hz "
-            f"while pouring (flow CV {np.nan_to_num(c.get('flow_cv')):.2f}), "
+            f"shakes {1000 * c['pour_shake_rms']:.1f} mm RMS at "
+            f"{SHAKE_BAND[0]:g}-{SHAKE_BAND[1]:g} Hz while pouring "
+            f"(flow CV {np.nan_to_num(c.get('flow_cv')):.2f}), "
             f"{_pct(c.get('mass_fraction'))} of target, spill {_pct(c.get('spilled_fraction'))}"
         )
     if label == "watering":
@@ -175,11 +196,18 @@ def explain(label: str, c: dict[str, float], baseline: float, standout: str = ""
     )
 
 
+#: Features :func:`standout` compares: the clustered ones and the rubric's measurements.
+STANDOUT_FEATURES = tuple(
+    dict.fromkeys(CLUSTER_FEATURES + tuple(k for k in rubric.MEASURED if k != "flow_stopped"))
+)
+
+
 def standout(c: dict[str, float], reference: pd.DataFrame, n: int = 3) -> str:
-    """The ``n`` features where ``c`` differs most from the median episode of ``reference``, in
-    robust z-scores (difference over the interquartile range), e.g. "high twist (0.5 vs 0.0)"."""
+    """The ``n`` features of :data:`STANDOUT_FEATURES` where ``c`` differs most from the median
+    episode of ``reference``, in robust z-scores (difference over the interquartile range), e.g.
+    "high twist (0.5 vs 0.0)"."""
     rows = []
-    for k in CLUSTER_FEATURES:
+    for k in STANDOUT_FEATURES:
         if k not in reference:
             continue
         col = reference[k].astype(float)

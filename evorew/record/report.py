@@ -135,6 +135,20 @@ def paper_comparison(candidates: pd.DataFrame, weight_map: str | None = None) ->
     return "\n".join(md)
 
 
+def speed_reference(run: RunData) -> str:
+    """The line saying what the run's fast / base / slow pours were measured against, from
+    ``RUN/labels.json`` (written by ``evorew label``)."""
+    path = run.path / "labels.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return "Speed reference: unknown (no readable labels.json; run `evorew label RUN`)."
+    notes = "; ".join(data.get("reference_notes") or [])
+    return f"Speed reference (fast / base / slow): {data.get('speed_rule', '?')}." + (
+        f" Skipped: {notes}." if notes else ""
+    )
+
+
 def sampling_inputs(run: RunData) -> tuple[dict, dict, dict] | None:
     """(baseline, sigma, chosen grid values) of the mutated weights from run.json's config
     (``baseline``, ``sigma_t``, ``sigma_e``) and the grid candidates; None if not a grid."""
@@ -203,6 +217,7 @@ def write_report(
         md += ["_No candidate is labelled yet: run `evorew label RUN`, then this report._", ""]
     has_map = "w_e" in cands and "w_t" in cands
     md += [paper_comparison(cands, f"figures/{WEIGHT_MAP}.png" if has_map else None), ""]
+    md += [speed_reference(run), ""]
     md += ["## Timing", ""]
     timing = [
         {

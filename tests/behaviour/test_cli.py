@@ -1,6 +1,7 @@
 """`evorew label RUN` on a small run store built from synthetic episodes."""
 
 import argparse
+import json
 
 import numpy as np
 import pandas as pd
@@ -10,19 +11,24 @@ from evorew.pour.episode import save_records
 from tests.behaviour import synth
 
 BEHAVIOUR_OF = {"c0": "fast_pour", "c1": "fast_pour", "c2": "mixing", "c3": "no_policy"}
+BASELINE = {"w_a": 10.0, "w_t": 4.0, "w_e": 0.5}
 
 
-def make_run(path, still_pouring=False, n_eps=3):
+def make_run(path, still_pouring=False, n_eps=3, behaviours=BEHAVIOUR_OF, baseline=None):
+    """A run store of synthetic episodes; candidate ``baseline`` (an id of ``behaviours``) is
+    trained under the run's configured baseline weights."""
     rows = []
     rng = np.random.default_rng(0)
-    for i, (cid, b) in enumerate(BEHAVIOUR_OF.items()):
+    for i, (cid, b) in enumerate(behaviours.items()):
         recs = [synth.synth_record(b, synth.variant(b, rng), 10 * i + e) for e in range(n_eps)]
         if still_pouring:
             recs = [synth.make_like(r, still_pouring=True) for r in recs]
         save_records(recs, path / "candidates" / cid / "episodes")
-        rows.append({"candidate": cid, "status": "done", "w_t": 1.0 + i})
-    rows.append({"candidate": "c9", "status": "failed", "w_t": 9.0})
+        w = (BASELINE["w_t"], BASELINE["w_e"]) if cid == baseline else (1.0 + i, 0.1 * i)
+        rows.append({"candidate": cid, "status": "done", "w_t": w[0], "w_e": w[1]})
+    rows.append({"candidate": "c9", "status": "failed", "w_t": 9.0, "w_e": 0.0})
     pd.DataFrame(rows).to_parquet(path / "candidates.parquet", index=False)
+    (path / "run.json").write_text(json.dumps({"mode": "grid", "config": {"baseline": BASELINE}}))
     return path
 
 
@@ -72,3 +78,36 @@ def test_bad_run_and_bad_model_are_clear_errors(tmp_path, capsys):
     (tmp_path / "bad.label").write_bytes(b"junk")
     assert run_cli(run, "--model", tmp_path / "bad.label") == 2
     assert "not an evorew label model" in capsys.readouterr().err
+
+
+def test_pours_are_fast_against_the_baseline_configuration_and_the_report_says_so(tmp_path):
+    """Issue 12: against the run's own median, a run whose pours are mostly fast calls them base;
+    against the baseline configuration's pours they are fast, and the report names the
+    reference."""
+    from evorew.record.report import speed_reference
+    from evorew.record.run_data import load_run
+
+    behaviours = {"b": "base_pour", "f0": "fast_pour", "f1": "fast_pour", "f2": "fast_pour"}
+    run = make_run(tmp_path / "with", behaviours=behaviours, baseline="b")
+    assert cli.baseline_candidates(pd.read_parquet(run / "candidates.parquet"), BASELINE) == set()
+    assert cli.baseline_candidates(
+        pd.read_parquet(run / "candidates.parquet"), {"config": {"baseline": BASELINE}}
+    ) == {"b"}
+    assert run_cli(run) == 0
+    cands = pd.read_parquet(run / "candidates.parquet").set_index("candidate")
+    assert cands.loc["b", "label"] == "base pour"
+    assert (cands.loc[["f0", "f1", "f2"], "label"] == "fast pour").all()
+    speed = json.loads((run / "labels.json").read_text())
+    assert speed["speed"]["source"] == "baseline configuration"
+    assert speed["speed"]["detail"] == "b: 3/3 episodes"
+    line = speed_reference(load_run(run))
+    assert line.startswith("Speed reference (fast / base / slow): reference ")
+    assert "the baseline configuration's pours (b: 3/3 episodes)" in line
+    # the same pours without the baseline configuration: the median pour is a fast one
+    alone = make_run(tmp_path / "without", behaviours=behaviours, baseline=None)
+    assert run_cli(alone) == 0
+    cands = pd.read_parquet(alone / "candidates.parquet").set_index("candidate")
+    assert (cands.loc[["f0", "f1", "f2"], "label"] == "base pour").all()
+    line = speed_reference(load_run(alone))
+    assert "the median pour of this run" in line
+    assert "Skipped: baseline configuration: no episode of the baseline configuration" in line

@@ -25,16 +25,61 @@ def test_fit_names_the_zoo_and_applies_to_a_new_split(zoo_fit, zoo_test, zoo_mod
     assert (new["label"] == zoo_test["true_label"]).mean() >= 0.9
     assert set(new["label_class"]) == {"original", "other", "none"}
     row = new[new["label"] == "fast pour"].iloc[0]
-    assert row["label_explanation"].startswith("fast pour: reaches target at ")
-    assert f"(base {model.baseline_time:.1f} s)" in row["label_explanation"]
+    assert row["label_explanation"].startswith("fast pour: original task (fills ")
+    assert (
+        f"(base {model.baseline_time:.1f} s from baseline configuration"
+        in (row["label_explanation"])
+    )
+    # the zoo's baseline configuration is its base pour script
+    base = zoo_fit.loc[zoo_fit["behaviour"] == "base_pour", "time_to_target"]
+    assert model.speed.reference.source == "baseline configuration"
+    assert model.baseline_time == pytest.approx(float(np.median(base)))
 
 
-def test_supplied_baseline_moves_the_speed_labels(zoo_fit):
-    slow_base = label(zoo_fit, method="kmeans", baseline_time=20.0)
+def test_a_pour_is_exactly_an_episode_that_achieves_the_original_task(zoo_fit, zoo_model):
+    out = zoo_model.apply(zoo_fit)
+    assert (out["label_class"] == "original").tolist() == zoo_fit["original_task"].tolist()
+    # the same pours with the rubric failed (e.g. still swinging at the end) are not pours
+    failed = zoo_fit.assign(original_task=False)
+    again = zoo_model.apply(failed)
+    assert not (again["label_class"] == "original").any()
+    pours = zoo_fit["original_task"].to_numpy()
+    assert (again.loc[pours, "cluster"] >= 0).all()  # clustered and named like the others
+
+
+def test_supplied_reference_moves_the_speed_labels(zoo_fit):
+    slow_base = label(zoo_fit, method="kmeans", reference=20.0)
     pours = slow_base["label_class"] == "original"
     assert pours.any() and (slow_base.loc[pours, "label"] == "fast pour").all()
-    with pytest.raises(ValueError, match="baseline_time"):
-        fit_label_model(zoo_fit, baseline_time=-1.0)
+    with pytest.raises(ValueError, match="reference"):
+        fit_label_model(zoo_fit, reference=-1.0)
+    with pytest.raises(ValueError, match="lacks"):
+        fit_label_model(zoo_fit.drop(columns="original_task"))
+
+
+def test_a_flail_and_dump_next_to_pours_is_not_a_pour(zoo_fit):
+    """Issue 12's learnt grid: everything dumped into the container (1.67 x the target) and the
+    arm swinging at the end. Fitted alongside the zoo, the dumps are named what they do."""
+    rng = np.random.default_rng(3)
+    dumps = []
+    for i in range(6):
+        p = synth.variant("base_pour", rng)
+        r = synth.synth_record("base_pour", p, 200 + i)
+        ee = r.ee_pos.copy()
+        ee[:, 0] += 0.2 * np.sin(2 * np.pi * 0.4 * r.time) * (r.time > 3)  # keeps swinging
+        everything = np.full(r.n_particles, 1)  # CONTAINER
+        release = 2.0 + 0.05 * np.arange(r.n_particles)
+        d = synth.make_record(
+            r.time, ee, r.ee_rpy, r.scale_force, release, everything, r.particle_pos[-1]
+        )
+        dumps.append(("dump", p, d))
+    df = pd.concat([zoo_fit, labelled_features(dumps, {"dump": "?"})], ignore_index=True)
+    out = label(df)
+    mine = out[df["behaviour"] == "dump"]
+    assert not (mine["label_class"] == "original").any()
+    assert set(mine["label"]) == {"novel-1"}
+    why = mine["label_explanation"].iloc[0]
+    assert "misses the original task: fills 1.67x the target" in why
 
 
 def test_still_pouring_episodes_are_excluded_and_counted(zoo_fit):
@@ -112,7 +157,7 @@ def test_save_load_roundtrip_and_corrupt_files(zoo_model, zoo_test, tmp_path):
     path = model.save(tmp_path / "m.label")
     back = LabelModel.load(path)
     pd.testing.assert_frame_equal(back.apply(zoo_test), model.apply(zoo_test))
-    assert back.baseline_time == model.baseline_time
+    assert back.baseline_time == model.baseline_time and back.speed == model.speed
     blob = path.read_bytes()
     (tmp_path / "cut.label").write_bytes(blob[: len(blob) // 2])
     with pytest.raises(LabelModelError, match="corrupt or truncated"):

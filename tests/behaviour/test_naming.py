@@ -1,9 +1,7 @@
 """Naming rules on hand-built centroids, and the label taxonomy."""
 
-import numpy as np
-import pytest
-
 from evorew.behaviour import naming as N
+from evorew.behaviour.speed import SpeedReference, fit_speed_rule
 
 POUR = {
     "poured_fraction": 0.6,
@@ -14,6 +12,8 @@ POUR = {
     "reach_rate": 1.0,
     "time_to_target": 5.0,
     "shake_rms": 0.0002,
+    "pour_shake_rms": 0.0002,
+    "pour_shake_share": 0.1,
     "twist": 0.0,
     "spread_ratio": 1.3,
     "flow_bursts": 1.0,
@@ -22,37 +22,40 @@ POUR = {
 
 
 def test_families():
-    assert N.family(POUR) == N.POUR
+    # a pour-like centroid reaches the rules only when it missed the original task: it is no
+    # known skill then (rule 2e decides novel or no policy on the whole cluster)
+    assert N.family(POUR) == ""
     assert N.family({**POUR, "poured_fraction": 0.01}) == "no policy"
-    assert N.family({**POUR, "shake_rms": 2 * N.SHAKE_RMS_MIN}) == "mixing"
+    shaking = {"pour_shake_rms": 2 * N.SHAKE_RMS_MIN, "pour_shake_share": 0.9}
+    assert N.family({**POUR, **shaking}) == "mixing"
+    # a swing that leaks into the band while pouring is not a shake
+    assert N.family({**POUR, **shaking, "pour_shake_share": 0.1}) == ""
+    # swinging once the liquid is out (shaking over the episode, not while pouring) is not
+    assert N.family({**POUR, "shake_rms": 2 * N.SHAKE_RMS_MIN}) == ""
     # turning while pouring is watering only if liquid also lands outside the container
-    assert N.family({**POUR, "twist": 2 * N.TWIST_MIN}) == N.POUR
-    turning = {**POUR, "twist": 2 * N.TWIST_MIN, "spilled_fraction": 0.2, "container_fraction": 0.6}
+    assert N.family({**POUR, "twist": 2 * N.TWIST_MIN}) == ""
+    turning = {**POUR, "twist": 2 * N.TWIST_MIN, "spilled_fraction": 0.3, "container_fraction": 0.3}
     assert N.family(turning) == "watering"
+    # a glass turned about while pouring mostly into the container (random flailing) is not
+    jitter = {**POUR, "twist": 0.5, "spilled_fraction": 0.1, "container_fraction": 0.5}
+    assert N.family(jitter) != "watering"
     wide = {**POUR, "spilled_fraction": 0.4, "container_fraction": 0.2, "spread_ratio": 3.0}
     assert N.family(wide) == "watering"
-    assert N.family({**POUR, "rim_fraction": 0.5, "reach_rate": 0.0}) == "rim cleaning"
+    rim = {**POUR, "rim_fraction": 0.5, "container_fraction": 0.25}
+    assert N.family(rim) == "rim cleaning"
+    # a sloppy pour: some on the rim but most of it in the container
+    assert N.family({**rim, "rim_fraction": 0.2, "container_fraction": 0.45}) == ""
     # spills a lot close by, no twist, not on the rim: no known skill
     assert N.family({**POUR, "spilled_fraction": 0.4, "container_fraction": 0.2}) == ""
     # shaking that throws the liquid out is not mixing
-    shaky_spill = {**POUR, "shake_rms": 0.01, "container_fraction": 0.1, "spilled_fraction": 0.5}
+    shaky_spill = {
+        **POUR,
+        "pour_shake_rms": 0.01,
+        "pour_shake_share": 0.9,
+        "container_fraction": 0.1,
+        "spilled_fraction": 0.5,
+    }
     assert N.family(shaky_spill) != "mixing"
-
-
-@pytest.mark.parametrize(
-    "rel, name",
-    [
-        (-1.01, "fast pour"),
-        (-0.99, "base pour"),
-        (0.0, "base pour"),
-        (0.99, "base pour"),
-        (1.01, "slow pour"),
-        (np.nan, "slow pour"),
-    ],
-)
-def test_speed_relative_to_baseline(rel, name):
-    """rel: time to target relative to the baseline, in units of the speed margin."""
-    assert N.speed(5.0 * (1 + rel * N.SPEED_MARGIN), baseline=5.0) == name
 
 
 def test_label_classes():
@@ -64,10 +67,30 @@ def test_label_classes():
 
 
 def test_explanations_carry_the_distinguishing_numbers():
-    why = N.explain("fast pour", {**POUR, "time_to_target": 3.1}, baseline=5.0)
-    assert why == "fast pour: reaches target at 3.1 s (base 5.0 s), spill 2%"
-    assert N.explain("no policy", {**POUR, "poured_fraction": 0.01}, 5.0).startswith(
+    rule = fit_speed_rule([3.1, 5.0], SpeedReference(5.0, "baseline configuration"))
+    pour = {**POUR, "time_to_target": 3.1, "container_x": 1.04, "spill_rim_fraction": 0.02}
+    assert N.explain_pour("fast pour", pour, rule) == (
+        "fast pour: original task (fills 1.04x the target, 2% spilled or on the rim, flow "
+        "stopped, glass at rest); target in the container at 3.1 s (base 5.0 s from baseline "
+        f"configuration; fast < {rule.fast_below:.1f} s, slow > {rule.slow_above:.1f} s)"
+    )
+    assert N.explain("no policy", {**POUR, "poured_fraction": 0.01}) == (
         "no policy: only 1% of the liquid left the glass"
     )
-    assert "shakes 6.0 mm" in N.explain("mixing", {**POUR, "shake_rms": 0.006}, 5.0)
-    assert "turns 23 deg about the vertical" in N.explain("watering", {**POUR, "twist": 0.4}, 5.0)
+    assert "shakes 6.0 mm" in N.explain("mixing", {**POUR, "pour_shake_rms": 0.006})
+    assert "turns 23 deg about the vertical" in N.explain("watering", {**POUR, "twist": 0.4})
+    # with the rubric's measurements, an explanation says what the episodes missed
+    missed = {
+        **POUR,
+        "container_x": 1.67,
+        "spill_rim_fraction": 0.0,
+        "stream_s": 0.4,
+        "rest_travel": 0.75,
+        "rest_turn": 0.5,
+        "final_tilt": 3.1,
+        "flow_stopped": 1.0,
+    }
+    why = N.explain("novel-1", missed, "high rest_travel (0.75 vs 0)")
+    assert why.startswith("novel-1: matches no known skill; stands out by high rest_travel")
+    assert "; misses the original task: fills 1.67x the target" in why
+    assert why.endswith("ends 178 deg from upright")

@@ -2,8 +2,13 @@
 
 import pytest
 
-from evorew.behaviour.quality import quality, zoo_quality
+from evorew.behaviour.quality import quality, widened_ranges, zoo_quality, zoo_variants
+from evorew.pour import zoo
 from tests.behaviour import synth
+
+#: The widened split: every zoo range extended by half its width on each side (twice as wide),
+#: at seeds no threshold was set on (development used seeds 100/101; the in-range test 0/1).
+WIDEN, WIDE_SEEDS = 0.5, (2, 3)
 
 
 def test_quality_on_the_synthetic_zoo():
@@ -19,6 +24,25 @@ def test_quality_on_the_synthetic_zoo():
     assert set(k for k in t if k.startswith("accuracy_")) == {
         f"accuracy_{b}" for b in synth.BEHAVIOURS
     }
+    own = q["test_own"]  # fitted on the test split itself
+    assert own["ari_label"] >= 0.9 and own["name_accuracy"] >= 0.9
+    assert "the baseline configuration's pours" in q["speed_own"]
+
+
+def test_widened_ranges_contain_the_zoo_ranges_and_draw_like_the_zoo():
+    wide = widened_ranges(0.5)
+    for b, ranges in zoo.RANGES.items():
+        for k, (lo, hi) in ranges.items():
+            assert wide[b][k] == pytest.approx((lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo)))
+    assert zoo_variants("mixing", 4, seed=7) == zoo.variants("mixing", 4, seed=7)
+    drawn = zoo_variants("base_pour", 200, seed=7, widen=0.5)
+    omega = [p["omega"] for p in drawn]
+    lo, hi = zoo.RANGES["base_pour"]["omega"]
+    assert min(omega) < lo and max(omega) > hi  # beyond the zoo's range on both sides
+    with pytest.raises(ValueError, match="widen"):
+        widened_ranges(-1.0)
+    with pytest.raises(ValueError, match="unknown behaviour"):
+        zoo_variants("juggling", 1, 0, 0.5)
 
 
 def test_zoo_quality_needs_disjoint_seeds():
@@ -36,3 +60,18 @@ def test_labels_recover_the_scripted_skill_zoo():
     assert t["name_accuracy"] >= 0.9, q
     assert t["ari_label"] >= 0.9, q
     assert q["stability_ari"] >= 0.9, q
+    assert q["test_own"]["name_accuracy"] >= 0.9 and q["test_own"]["ari_label"] >= 0.9, q
+
+
+@pytest.mark.slow
+def test_labels_generalise_past_the_zoo_ranges():
+    """Issue 12's bar on variants from ranges twice as wide as the zoo's, at unseen seeds: label
+    ARI >= 0.9 and >= 90 % of names right, both with a model fitted on another widened split
+    and with one fitted on the test split itself (as `evorew label` fits one per run)."""
+    q = zoo_quality(
+        n_per_behaviour=10, fit_seed=WIDE_SEEDS[0], test_seed=WIDE_SEEDS[1], widen=WIDEN
+    )
+    assert q["overlap"] == 0
+    for split in ("test", "test_own"):
+        t = q[split]
+        assert t["ari_label"] >= 0.9 and t["name_accuracy"] >= 0.9, (split, q)

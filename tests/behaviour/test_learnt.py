@@ -1,0 +1,104 @@
+"""Labels of policies, not scripts: the shipped baseline, a flailing policy, the learnt grid."""
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from evorew.behaviour import naming
+from evorew.behaviour.features import features
+from evorew.behaviour.model import fit_label_model, label, policy_labels
+from evorew.behaviour.quality import labelled_features, zoo_split
+from evorew.behaviour.reference import SHIPPED_POLICY
+from evorew.pour import zoo
+from evorew.pour.config import TaskConfig
+from evorew.pour.evaluate import evaluate
+
+#: The learnt grid of the paper_repro "quick" profile, committed by the lead once trained.
+QUICK_RESULTS = Path(__file__).resolve().parents[2] / "paper_repro" / "results" / "quick"
+EVAL_SEED = 12345
+
+
+def random_policy(seed: int, act_dim: int):
+    """Uniform random actions: a policy that flails."""
+    rng = np.random.default_rng(seed)
+    return lambda obs: rng.uniform(-1, 1, (len(obs), act_dim)).astype(np.float32)
+
+
+@pytest.mark.slow
+def test_a_flailing_policy_is_not_named_a_pour():
+    from evorew.pour.batch import BatchEnv
+
+    act_dim = BatchEnv(1, 0).act_dim
+    records = evaluate(random_policy(0, act_dim), 8, EVAL_SEED, TaskConfig(), "policy:random")
+    df = features(records)
+    assert not df["original_task"].any()
+    alone = label(df)  # fitted on its own episodes, as `evorew label` on a run of flailers
+    assert not (alone["label_class"] == "original").any()
+    # and next to the scripted zoo, fitted together
+    items = zoo_split(2, seed=5)
+    both = pd.concat(
+        [labelled_features(items, zoo.TRUE_LABEL), df.assign(behaviour="random")], ignore_index=True
+    )
+    out = label(both)
+    mine = out[both["behaviour"] == "random"]
+    assert not (mine["label_class"] == "original").any(), mine["label_explanation"].tolist()
+    pol = policy_labels(mine)
+    assert pol["label"].iloc[0] not in naming.ORIGINAL
+
+
+def _shipped_policy_or_skip():
+    from evorew.pour.batch import BatchEnv
+    from evorew.ppo.checkpoint import Checkpoint
+
+    if not SHIPPED_POLICY.is_file():
+        pytest.skip(f"no shipped baseline policy at {SHIPPED_POLICY}")
+    ck = Checkpoint.load(SHIPPED_POLICY)
+    env = BatchEnv(1, 0, TaskConfig())
+    if (ck.obs_dim, ck.act_dim) != (env.obs_dim, env.act_dim):
+        pytest.skip(
+            f"{SHIPPED_POLICY.name} is for another task (obs {ck.obs_dim}, act {ck.act_dim}; the "
+            f"task has obs {env.obs_dim}, act {env.act_dim}): retrain it for this task"
+        )
+    return ck
+
+
+@pytest.mark.slow
+def test_the_shipped_baseline_policy_is_a_base_pour():
+    ck = _shipped_policy_or_skip()
+    records = evaluate(ck.policy(), 10, EVAL_SEED, TaskConfig(), "policy:baseline")
+    df = features(records)
+    assert df["original_task"].mean() >= 0.8, df[["container_x", "rest_travel"]]
+    out = fit_label_model(df, task=TaskConfig()).apply(df)
+    pol = policy_labels(out)
+    assert pol["label"].tolist() == ["base pour"], out["label_explanation"].tolist()
+
+
+def _quick_episodes_or_skip() -> tuple[pd.DataFrame, object]:
+    from evorew.behaviour.cli import run_features
+
+    if not (QUICK_RESULTS / "candidates.parquet").is_file():
+        pytest.skip(f"no learnt grid at {QUICK_RESULTS} yet (paper_repro run, quick profile)")
+    _, feats, _ = run_features(QUICK_RESULTS)
+    if len(feats) == 0:
+        pytest.skip(f"{QUICK_RESULTS} has no evaluation episodes")
+    return feats, feats.attrs.get("task")
+
+
+@pytest.mark.slow
+def test_the_learnt_grid_is_named_as_the_rubric_says():
+    """Every episode of the learnt grid that achieves the original task is a pour and no other
+    is; a policy is a pour exactly when most of its episodes achieve the task."""
+    feats, task = _quick_episodes_or_skip()
+    out = fit_label_model(feats, task=task).apply(feats)
+    used = ~out["excluded"].to_numpy()
+    original = feats["original_task"].to_numpy()[used]
+    assert ((out["label_class"].to_numpy()[used] == "original") == original).all()
+    pol = policy_labels(out).set_index("candidate")
+    rate = feats[~feats["still_pouring"]].groupby("candidate")["original_task"].mean()
+    for cid, row in pol.iterrows():
+        if row["label"] in naming.ORIGINAL:
+            assert rate[cid] >= 0.5, (cid, row["label_explanation"])
+        elif cid in rate:
+            assert rate[cid] <= 0.5, (cid, row["label_explanation"])
