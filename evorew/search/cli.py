@@ -54,6 +54,18 @@ def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
         help="where chunks run (default: the config's executor)",
     )
     p.add_argument("--address", help="Ray cluster address to join (ray executor), e.g. auto")
+    live = p.add_mutually_exclusive_group()
+    live.add_argument(
+        "--viewer",
+        action="store_true",
+        help="stream the run to a rerun viewer spawned on 127.0.0.1 while it trains",
+    )
+    live.add_argument(
+        "--connect",
+        metavar="ADDR",
+        help="stream the run to the rerun viewer or gRPC server at ADDR (PORT, HOST:PORT or "
+        "rerun+http://HOST:PORT/proxy) while it trains",
+    )
     p.add_argument(
         "--no-finish",
         action="store_true",
@@ -62,7 +74,8 @@ def _common(p: argparse.ArgumentParser, config: bool = True) -> None:
 
 
 def add_parser(subparsers: Any) -> None:
-    """Register ``grid``, ``explore``, ``resume`` and ``status`` on an argparse subparsers."""
+    """Register ``grid``, ``explore``, ``resume``, ``repair`` and ``status`` on an argparse
+    subparsers."""
     fmt = argparse.RawDescriptionHelpFormatter
     for mode, text in (
         ("grid", "train the paper's structured 5x5 reward-weight grid"),
@@ -87,6 +100,16 @@ def add_parser(subparsers: Any) -> None:
     _common(p, config=False)
     p.set_defaults(func=cmd_resume)
     p = subparsers.add_parser(
+        "repair",
+        help="rebuild a missing or corrupt candidates table from the candidate folders",
+        description="Rebuild RUN/candidates.parquet (and the label columns) from the candidate "
+        "folders when it is missing or corrupt; report what was recovered. Nothing is deleted: "
+        "a damaged table is kept beside the new one. `evorew resume` does this by itself.",
+    )
+    p.add_argument("run", metavar="RUN", help="run directory")
+    p.add_argument("--force", action="store_true", help="rebuild even if the table reads fine")
+    p.set_defaults(func=cmd_repair)
+    p = subparsers.add_parser(
         "status",
         help="progress of a run",
         description="done/running/pending/failed counts, best and most novel candidates so far",
@@ -105,28 +128,61 @@ def _with_executor(config: SearchConfig, args: argparse.Namespace) -> SearchConf
     return from_dict(SearchConfig, {**to_dict(config), **extra}) if extra else config
 
 
+def _live(run_dir: str | Path, args: argparse.Namespace) -> Any:
+    """The live stream asked for by ``--viewer`` / ``--connect`` (None without them)."""
+    if not (getattr(args, "viewer", False) or getattr(args, "connect", None)):
+        return None
+    from evorew.record.live import LiveStream
+
+    live = LiveStream.open(run_dir, viewer=args.viewer, connect=args.connect)
+    print(f"streaming the run live to {live.url}", file=sys.stderr)
+    return live
+
+
+def _drive(args: argparse.Namespace, run_dir: str, start: Any) -> int:
+    """Run ``start(watch) -> RunStore`` with the progress display and the live stream asked for,
+    print the status and finish the run; errors of config, store and stream become exit code 2."""
+    from evorew.search.progress import Progress, Watchers
+
+    live = progress = None
+    try:
+        live = _live(run_dir, args)
+        progress = Progress(run_dir, total=0)
+        store = start(Watchers(progress, live))
+        progress.close()
+        _print_status(summary(store))
+        return _finish(store, args, live)
+    except (ConfigError, StoreError, ValueError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    finally:
+        if progress is not None:
+            progress.close()
+        if live is not None:
+            live.close()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from evorew.search.loop import run_explore, run_grid
 
     try:
         config = _with_executor(load_config(SearchConfig, args.config, args.overrides), args)
-        out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"
-        print(f"evorew {args.mode}: run directory {out}", file=sys.stderr)
-        store = (run_grid if args.mode == "grid" else run_explore)(config, out)
-    except (ConfigError, StoreError) as e:
+    except ConfigError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _print_status(summary(store))
-    return _finish(store, args)
+    out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"
+    print(f"evorew {args.mode}: run directory {out}", file=sys.stderr)
+    run = run_grid if args.mode == "grid" else run_explore
+    return _drive(args, out, lambda live: run(config, out, live=live))
 
 
-def _finish(store: RunStore, args: argparse.Namespace) -> int:
+def _finish(store: RunStore, args: argparse.Namespace, live: Any = None) -> int:
     """Label the run, write its rerun recordings and its report (unless ``--no-finish``)."""
     if getattr(args, "no_finish", False):
         return 0
     from evorew.demo import finish_run
 
-    finish_run(store.path)
+    finish_run(store.path, live=live)
     return 0
 
 
@@ -134,7 +190,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     from evorew.search.loop import resume
 
     try:
-        store = RunStore.open(args.run)
+        store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         config = from_dict(SearchConfig, store.meta["config"])
         budget = None
         if args.overrides:
@@ -143,13 +199,26 @@ def cmd_resume(args: argparse.Namespace) -> int:
                 raise ConfigError(f"resume only changes the budget; not allowed: {bad}")
             d = apply_overrides({"budget": to_dict(config.budget)}, args.overrides)
             budget = from_dict(BudgetConfig, d["budget"], "budget.")
-        changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
-        store = resume(args.run, budget=budget, **changes)
     except (ConfigError, StoreError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    _print_status(summary(store))
-    return _finish(store, args)
+    changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
+    return _drive(
+        args, args.run, lambda live: resume(args.run, budget=budget, live=live, **changes)
+    )
+
+
+def cmd_repair(args: argparse.Namespace) -> int:
+    """Handler of ``evorew repair``."""
+    from evorew.search.repair import repair
+
+    try:
+        report = repair(args.run, force=args.force)
+    except StoreError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(report.text())
+    return 0
 
 
 def summary(store: RunStore) -> dict[str, Any]:
@@ -224,10 +293,17 @@ def cmd_status(args: argparse.Namespace) -> int:
     except StoreError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    from evorew.search.progress import describe, read_progress
+
+    state = read_progress(args.run) if s["running"] else None
+    if state is not None:
+        s["progress"] = state
     if args.json:
         print(json.dumps(s, indent=2, default=str))
     else:
         _print_status(s)
+        if state is not None:
+            print(f"  {describe(state)}")
     return 0
 
 
