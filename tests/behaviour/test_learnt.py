@@ -20,10 +20,24 @@ QUICK_RESULTS = Path(__file__).resolve().parents[2] / "paper_repro" / "results" 
 EVAL_SEED = 12345
 
 
-def random_policy(seed: int, act_dim: int):
-    """Uniform random actions: a policy that flails."""
+#: The flailing policy draws a new uniform random action every this many control steps (0.4 s):
+#: the rate-limited glass then swings and tips for real (fresh noise every step averages out
+#: and barely moves it).
+HOLD_STEPS = 10
+
+
+def random_policy(seed: int, act_dim: int, hold: int = HOLD_STEPS):
+    """Uniform random actions, each held for ``hold`` steps: a policy that flails."""
     rng = np.random.default_rng(seed)
-    return lambda obs: rng.uniform(-1, 1, (len(obs), act_dim)).astype(np.float32)
+    state = {"step": 0, "action": None}
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        if state["step"] % hold == 0:
+            state["action"] = rng.uniform(-1, 1, (len(obs), act_dim)).astype(np.float32)
+        state["step"] += 1
+        return state["action"]
+
+    return act
 
 
 @pytest.mark.slow
@@ -33,6 +47,7 @@ def test_a_flailing_policy_is_not_named_a_pour():
     act_dim = BatchEnv(1, 0).act_dim
     records = evaluate(random_policy(0, act_dim), 8, EVAL_SEED, TaskConfig(), "policy:random")
     df = features(records)
+    assert df["poured_fraction"].max() > 0.1  # it does tip liquid out
     assert not df["original_task"].any()
     alone = label(df)  # fitted on its own episodes, as `evorew label` on a run of flailers
     assert not (alone["label_class"] == "original").any()
