@@ -10,7 +10,7 @@ from evorew.behaviour import naming
 from evorew.behaviour.features import features
 from evorew.behaviour.model import fit_label_model, label, policy_labels
 from evorew.behaviour.quality import labelled_features, zoo_split
-from evorew.behaviour.reference import SHIPPED_POLICY
+from evorew.behaviour.reference import SHIPPED_POLICY, load_shipped
 from evorew.pour import zoo
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
@@ -85,9 +85,13 @@ def test_the_shipped_baseline_policy_is_a_base_pour():
     records = evaluate(ck.policy(), 10, EVAL_SEED, TaskConfig(), "policy:baseline")
     df = features(records)
     assert df["original_task"].mean() >= 0.8, df[["container_x", "rest_travel"]]
-    out = fit_label_model(df, task=TaskConfig()).apply(df)
-    pol = policy_labels(out)
-    assert pol["label"].tolist() == ["base pour"], out["label_explanation"].tolist()
+    model = fit_label_model(df, task=TaskConfig())
+    pol = policy_labels(model.apply(df))
+    assert pol["label"].tolist() == ["base pour"], pol["label_explanation"].tolist()
+    # the stored speed reference is current: measured from this very policy on this task
+    ref, why = load_shipped(SHIPPED_POLICY, TaskConfig())
+    assert ref is not None, f"{why}: run python -m evorew.behaviour.reference"
+    assert model.speed.reference == ref
 
 
 def _quick_episodes_or_skip() -> tuple[pd.DataFrame, object]:
