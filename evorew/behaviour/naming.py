@@ -29,13 +29,15 @@
 
 The thresholds were checked on the scripted skill zoo's development splits (seeds 100/101, in
 the zoo's ranges and in ranges widened by half their width on each side; the reported test
-splits are other seeds): while pouring, pours shake <= 0.3 mm RMS, rim pours <= 2 mm and
-mixing 4.7-27 mm, with 76-100 % of the motion in the band (random-action flailing: 11-13 mm at
-8-14 %); watering turns the glass axis >= 0.34 rad about the vertical and spills
->= 58 % of the poured liquid at >= 1.87 container half-diagonals, while mixing spills <= 21 %
-and random-action flailing <= 19 % (which turns the glass by up to 0.58 rad); rim pours put
->= 29 % of the poured liquid on the rim band and <= 58 % in the container, random-action
-flailing 69-91 % in the container (ranges widened by 1.0 included for these two).
+splits are other seeds) and on random-action flailing (episodes seeded 7): while pouring,
+pours shake <= 0.3 mm RMS, rim pours <= 2 mm and mixing 4.7-27 mm, with 76-100 % of the motion
+in the band (flailing: <= 15 mm at <= 14 %); watering turns the glass axis >= 0.34 rad about the
+vertical and spills >= 58 % of the poured liquid at >= 1.87 container half-diagonals, while
+mixing spills <= 25 % and fresh-every-step random actions <= 19 % (turning the glass by up to
+0.58 rad); rim pours put >= 29 % of the poured liquid on the rim band and <= 58 % in the
+container, fresh-every-step random actions 69-91 % in the container (the last two measured
+before 1d354f8's tilt-rate limit, under which such actions no longer pour; ranges widened by
+1.0 included).
 """
 
 from __future__ import annotations
