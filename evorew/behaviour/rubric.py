@@ -54,7 +54,8 @@ MAX_SPILL = 0.15
 #: the glass by tens of centimetres in any second of their closing stretch.
 REST_WINDOW_S = 1.0
 #: Largest travel of the glass mouth in that stretch, m (the zoo's pours: 0.0 m; its mixing
-#: shakes 0.06-0.4 m per second; development seeds 100/101, ranges widened by 0.5).
+#: moves 0.11-0.33 m in that second, random-action flailing 0.26-0.41 m; development seeds
+#: 100/101, in range and widened by 0.5).
 REST_TRAVEL_M = 0.05
 #: Largest rotation of the glass in that stretch, rad.
 REST_TURN_RAD = 0.2
