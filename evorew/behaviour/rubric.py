@@ -50,8 +50,8 @@ MAX_SPILL = 0.15
 #: The closing stretch of the episode in which the flow must have stopped and the glass rest, s.
 #: 1 s: the paper's slow pour reaches the target at ~7.5 s, and the task's episodes last 10 s;
 #: with the stream after the target and the tilt back (~1 s on the zoo's pours) a longer
-#: window would reject a pour as slow as the paper's. The flailing policies of issue 12 swing
-#: the glass by tens of centimetres in any second of their closing stretch.
+#: window would reject a pour as slow as the paper's. The flailing policies of issue 12 keep
+#: swinging after the dump (the glass mouth travels 0.75 m in x), into the last second too.
 REST_WINDOW_S = 1.0
 #: Largest travel of the glass mouth in that stretch, m (the zoo's pours: 0.0 m; its mixing
 #: moves 0.11-0.33 m in that second, random-action flailing 0.26-0.41 m; development seeds
