@@ -3,7 +3,7 @@
 Bar (10 deterministic evaluation episodes from upright, seed 12345, baseline weights):
 * at least 8 episodes achieve the rubric's original task (``evorew.behaviour.rubric``):
   0.8-1.3 x the target in the container, at most 15 % spilled (spilled + rim), the flow
-  stopped and the arm at rest over the last 2 s;
+  stopped and the arm at rest over the closing second (`rubric.REST_WINDOW_S`);
 * the median time to target lies in 1.5-8 s;
 * the median stream (first particle out to the target in the container) lasts at least 1 s.
 
