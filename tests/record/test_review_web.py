@@ -83,15 +83,18 @@ def test_printed_address_loads_the_recordings_in_chromium(served_run, tmp_path):
         time.sleep(8)
         empty = browser.screenshot(tmp_path / "empty.png").astype(float)
         browser.navigate(url)
-        stores, active, end = set(), None, time.monotonic() + 60
+        stores, active, end = set(), None, time.monotonic() + 120
         while time.monotonic() < end:
             time.sleep(2)
             got = browser.evaluate(_STATE_JS)
             if got:
                 stores = _stores(base64.b64decode(got["state"]), want)
                 active = base64.b64decode(got["recording"]) if got["recording"] else None
+            # wait for all of it: on a loaded machine the curves stream in after the map
+            curves = [f"/run/candidate/{c}/train/return".encode() for c, *_ in CANDIDATES]
             if stores == want and active and b"weight_map" in active:
-                break
+                if all(c in active for c in curves):
+                    break
         time.sleep(3)  # let the viewer draw the scene
         loaded = browser.screenshot(tmp_path / "loaded.png").astype(float)
     assert stores == want, f"viewer received {sorted(stores)}, expected {sorted(want)}"
