@@ -55,6 +55,11 @@ class Command:
     goal: np.ndarray
     last: np.ndarray
 
+    def restart(self, ids: np.ndarray, fresh: Command) -> None:
+        """Put simulations ``ids`` back to ``fresh`` (their episode restarts), every field."""
+        for f in dataclasses.fields(self):
+            getattr(self, f.name)[ids] = getattr(fresh, f.name)
+
 
 @functools.lru_cache(maxsize=1)
 def home_frame() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

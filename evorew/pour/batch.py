@@ -88,8 +88,7 @@ class BatchEnv:
             else np.zeros((0, self.model.nq))
         )
         fresh = actions.initial_command(qpos[:, self.layout.arm_qpos], self.config)
-        self.command.target_q[ids] = fresh.target_q
-        self.command.pose[ids] = fresh.pose
+        self.command.restart(ids, fresh)
         ctrl = fresh.target_q if self.config.action_mode != "torque" else np.zeros((len(ids), 7))
         self.sim.reset(ids, qpos, ctrl)
         if self.pourer is not None:

@@ -129,3 +129,17 @@ def test_records_note_joint_velocity_limit_violations():
     wild = evaluate(lambda obs: np.ones((len(obs), 7)), 1, seed=0, config=cfg)[0]
     assert not any("velocity limit" in w for w in calm.warnings)
     assert any("velocity limit" in w for w in wild.warnings)
+
+
+def test_a_reset_restarts_the_whole_controller_state():
+    """After an episode the next one starts from scratch: the commanded pose, its filtered goal
+    and the last action all restart (the same seed and actions give the same episode)."""
+    cfg = TaskConfig(n_particles=4, episode_seconds=0.4)
+    env = BatchEnv(1, seed=0, config=cfg)
+    act = np.zeros((1, env.act_dim))  # small moves, inside the rate limits: the filter shows
+    act[0, :3] = 0.02
+    act[0, 3] = 2 * (0.02 - cfg.pose_tilt_range[0]) / np.ptp(cfg.pose_tilt_range) - 1
+    first = [env.step(act)[0] for _ in range(cfg.episode_steps)]
+    env.reset(0)
+    again = [env.step(act)[0] for _ in range(cfg.episode_steps)]
+    np.testing.assert_array_equal(np.array(first[:-1]), np.array(again[:-1]))

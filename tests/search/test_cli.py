@@ -68,7 +68,13 @@ def test_help(cmd, capsys):
 def test_a_run_shows_progress_and_status_shows_its_eta(tmp_path, capsys):
     run = tmp_path / "run"
     rc = main(
-        ["grid", "--out", str(run), "--no-finish", *_sets("grid_z=[-1.0,1.0]", "seeds=[0]", "population=2")]
+        [
+            "grid",
+            "--out",
+            str(run),
+            "--no-finish",
+            *_sets("grid_z=[-1.0,1.0]", "seeds=[0]", "population=2"),
+        ]
     )
     assert rc == 0
     err = capsys.readouterr().err
