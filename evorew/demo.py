@@ -124,6 +124,11 @@ def run_demo(out: str, profile: str = "demo", overrides: list[str] | tuple = ())
         print(f"{run_dir} holds a started run: resuming it (delete it to start afresh)")
     times = run_pipeline(run_dir, config, resume=started, storyboards=renderable(run_dir, config))
     print("\n" + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()))
+    if renderable(run_dir):
+        from evorew.skills.catalog import format_skills, run_skills
+
+        print("\nskills found, with the weights each came from (w_t, w_e):")
+        print(format_skills(run_skills(run_dir)))
     print(f"report:     {run_dir / 'report' / 'report.html'} (and report.md)")
     print(f"recordings: {run_dir / 'recordings'}/*.rrd")
     print(f"review:     evorew review {run_dir}    (rerun viewer; --web for the browser)")

@@ -155,3 +155,51 @@ def test_resume_may_move_a_run_onto_ray(tmp_path, capsys):
     args = ["--out", str(out), "--executor", "ray", "--set", "budget.max_trainings=0"]
     assert run.main(args) == 0
     assert (pd.read_parquet(out / "candidates.parquet")["status"] == "done").all()
+
+
+QUICK = ROOT / "paper_repro" / "results" / "quick"
+
+
+def _export_module():
+    spec = importlib.util.spec_from_file_location(
+        "paper_repro_export", ROOT / "paper_repro" / "export.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, float) and isinstance(b, float):
+        return (a != a and b != b) or abs(a - b) < 1e-9
+    return a == b
+
+
+@pytest.mark.skipif(not (QUICK / "findings.json").is_file(), reason="no committed quick result")
+def test_the_committed_quick_result_agrees_with_its_tables_and_report():
+    """The committed quick-profile result (paper_repro/export.py) is consistent: its findings are
+    what its tables say, and its report's class counts are the labels' counts."""
+    import json
+
+    export = _export_module()
+    cands = pd.read_csv(QUICK / "candidates.csv")
+    episodes = pd.read_csv(QUICK / "episodes.csv")
+    saved = json.loads((QUICK / "findings.json").read_text())
+    again = export.findings(cands)
+    for key in again:
+        assert _same(again[key], saved[key]), key
+    assert len(cands) == 25 and set(cands["w_t"].round(6)) == {1.0, 2.5, 4.0, 5.5, 7.0}
+    done = cands[cands["status"] == "done"]
+    assert set(episodes["candidate"]) == set(done["candidate"])
+    # every policy's label is its episodes' majority label
+    majority = episodes.groupby("candidate")["label"].agg(lambda s: s.value_counts().index[0])
+    for cid, label in done.set_index("candidate")["label"].items():
+        assert label == majority[cid] or (episodes["candidate"] == cid).sum() % 2 == 0, cid
+    report = (QUICK / "report.md").read_text()
+    for klass, n in saved["class_counts"].items():
+        assert f"| {klass} | {n} |" in report, klass
+    assert (QUICK / "figures" / "weight_map.png").is_file()
+    readme = (QUICK / "README.md").read_text()
+    assert saved["provenance"]["commit"] in readme and "command:" in readme

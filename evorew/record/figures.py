@@ -137,7 +137,9 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
     ax.set_title("reward weights -> skills")
     ax.margins(0.15)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    # below the axes, so that no grid point's label hides behind it
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=4)
+    fig.tight_layout()
     return fig
 
 

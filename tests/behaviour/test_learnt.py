@@ -95,14 +95,18 @@ def test_the_shipped_baseline_policy_is_a_base_pour():
 
 
 def _quick_episodes_or_skip() -> tuple[pd.DataFrame, object]:
-    from evorew.behaviour.cli import run_features
+    """The committed episode features of the quick profile's learnt grid
+    (``paper_repro/export.py``: ``episodes.csv``) and the task they ran on."""
+    import json
 
-    if not (QUICK_RESULTS / "candidates.parquet").is_file():
+    path = QUICK_RESULTS / "episodes.csv"
+    if not path.is_file():
         pytest.skip(f"no learnt grid at {QUICK_RESULTS} yet (paper_repro run, quick profile)")
-    _, feats, _ = run_features(QUICK_RESULTS)
+    feats = pd.read_csv(path)
     if len(feats) == 0:
         pytest.skip(f"{QUICK_RESULTS} has no evaluation episodes")
-    return feats, feats.attrs.get("task")
+    task = json.loads((QUICK_RESULTS / "findings.json").read_text())["provenance"].get("task")
+    return feats, task
 
 
 @pytest.mark.slow
@@ -110,6 +114,13 @@ def test_the_learnt_grid_is_named_as_the_rubric_says():
     """Every episode of the learnt grid that achieves the original task is a pour and no other
     is; a policy is a pour exactly when most of its episodes achieve the task."""
     feats, task = _quick_episodes_or_skip()
+    # the labels committed with the grid follow the rubric
+    kept = feats["label"] != naming.EXCLUDED
+    assert (
+        (feats.loc[kept, "label_class"] == "original") == feats.loc[kept, "original_task"]
+    ).all()
+    # and so do the labels of a model fitted anew on the committed features
+    feats = feats.drop(columns=["label", "label_class"])
     out = fit_label_model(feats, task=task).apply(feats)
     used = ~out["excluded"].to_numpy()
     original = feats["original_task"].to_numpy()[used]
