@@ -42,12 +42,13 @@ from evorew.ppo import PPOConfig, train_population
 from evorew.reward import RewardWeights
 
 # Budget: tiny, so that the notebook runs in a minute or two on a laptop CPU. A policy
-# needs about 1.2 x 10^6 env steps to pour (benchmarks/baseline_pour.py, BENCHMARKS.md).
+# needs about 1.2 x 10^6 env steps to learn the controlled pour from upright
+# (benchmarks/baseline_pour.py, BENCHMARKS.md); the shipped one is loaded below.
 TOTAL_ENV_STEPS = 1024
 ENVS = 8
 ROLLOUT_STEPS = 64
 
-task = TaskConfig()  # torque actions (the paper's choice), glass starting tilted 1.2 rad
+task = TaskConfig()  # glass upright, the stream liquid, glass-pose actions at 25 Hz
 env = BatchEnv(2, seed=0, config=task)
 print(
     f"{env.num_envs} simulations, obs_dim {env.obs_dim}, act_dim {env.act_dim}, "
@@ -76,6 +77,21 @@ result = train_population(
 )
 result.metrics[["update", "env_steps", "return", "poured_fraction", "steps_per_s"]]""",
     ),
+    ("md", "## The shipped baseline: the controlled pour PPO learnt from upright"),
+    (
+        "code",
+        """from pathlib import Path
+
+import evorew
+from evorew.behaviour.rubric import checks
+from evorew.ppo.checkpoint import Checkpoint
+
+shipped = Path(evorew.__file__).resolve().parents[1] / "assets" / "baseline_pour.npz"
+baseline = evaluate.evaluate(
+    Checkpoint.load(shipped).policy(), n_episodes=1, seed=123, config=task, source="baseline"
+)[0]
+print({k: v for k, v in checks(baseline).items() if not isinstance(v, float) or v == v})""",
+    ),
     ("md", "## Its evaluation episode: scale force and end-effector trajectory"),
     (
         "code",
@@ -83,7 +99,11 @@ result.metrics[["update", "env_steps", "return", "poured_fraction", "steps_per_s
 episode = evaluate.evaluate(policy, n_episodes=1, seed=123, config=task, source="policy:nb")[0]
 
 fig, axes = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
-for rec, name in ((scripted, "scripted base pour"), (episode, "PPO policy")):
+for rec, name in (
+    (scripted, "scripted base pour"),
+    (baseline, "shipped baseline"),
+    (episode, "PPO, tiny budget"),
+):
     axes[0].plot(rec.time, rec.scale_force, label=name)
     axes[1].plot(rec.time, rec.ee_pos[:, 1], label=f"{name} (y)")
 axes[0].axhline(episode.target_mass * 9.81, ls="--", color="k", label="target")
