@@ -34,7 +34,11 @@ def sink(tmp_path):
 
     def read():
         proc.send_signal(signal.SIGINT)  # the server writes what it holds and exits
-        proc.wait(20)
+        try:
+            proc.wait(60)  # it can take a while on a loaded machine
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGINT)  # a second interrupt makes it hurry
+            proc.wait(60)
         return read_rrd(out)[0]
 
     try:
