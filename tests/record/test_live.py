@@ -3,10 +3,12 @@ read back from the sink's recording."""
 
 from __future__ import annotations
 
+import importlib.util
+import os
 import signal
 import socket
 import subprocess
-import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,16 +30,25 @@ def _free_port() -> int:
 def sink(tmp_path):
     """A rerun gRPC server on 127.0.0.1 that saves what it receives; yields (port, read())."""
     port, out = _free_port(), tmp_path / "received.rrd"
-    cmd = [sys.executable, "-m", "rerun_cli", "--bind", "127.0.0.1", "--port", str(port)]
-    proc = subprocess.Popen([*cmd, "--save", str(out)], env=viewer_env(), start_new_session=True)
+    # The rerun binary itself, not `python -m rerun_cli`: that wrapper waits on the binary and
+    # does not pass an interrupt on. SIGINT is reset in the child, since a test run can leave
+    # it ignored, and an ignored signal stays ignored across exec.
+    rerun = Path(importlib.util.find_spec("rerun_cli").origin).parent / "rerun"
+    cmd = [str(rerun), "--bind", "127.0.0.1", "--port", str(port), "--save", str(out)]
+    proc = subprocess.Popen(
+        cmd,
+        env=viewer_env(),
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     assert wait_for_port(port, proc), "rerun's gRPC server did not start"
 
     def read():
-        proc.send_signal(signal.SIGINT)  # the server writes what it holds and exits
+        os.killpg(proc.pid, signal.SIGINT)  # the server writes what it holds and exits
         try:
             proc.wait(60)  # it can take a while on a loaded machine
         except subprocess.TimeoutExpired:
-            proc.send_signal(signal.SIGINT)  # a second interrupt makes it hurry
+            os.killpg(proc.pid, signal.SIGINT)  # a second interrupt makes it hurry
             proc.wait(60)
         return read_rrd(out)[0]
 
