@@ -12,6 +12,7 @@ time and env steps.
 
     python benchmarks/baseline_pour.py [--steps N] [--seed 0] [--set gamma=0.999] \\
         [--task action_mode=torque] [--w-t 4.0] [--save policy.npz]
+    python benchmarks/baseline_pour.py --check assets/baseline_pour.npz   # evaluate only
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
+from evorew.ppo.checkpoint import Checkpoint
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.ppo.train import train_population
 from evorew.reward import RewardWeights
@@ -84,6 +86,12 @@ def main() -> None:
     ap.add_argument("--w-e", type=float, default=RewardWeights().w_e)
     ap.add_argument("--save", default=None, help="checkpoint path")
     ap.add_argument(
+        "--check",
+        default=None,
+        metavar="CHECKPOINT",
+        help="evaluate a saved policy against the bar on this build (no training)",
+    )
+    ap.add_argument(
         "--set",
         action="append",
         default=[],
@@ -102,6 +110,14 @@ def main() -> None:
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
     cfg = from_dict(PPOConfig, apply_overrides(to_dict(cfg), args.set))
     weights = RewardWeights(w_t=args.w_t, w_e=args.w_e)
+    if args.check:
+        ck = Checkpoint.load(args.check)
+        recs = evaluate(ck.policy(), EVAL_EPISODES, EVAL_SEED, task, f"policy:{args.check}")
+        ok, rows, summary = bar(recs)
+        print_evaluation(rows, summary, ok)
+        effort = np.array([r.effort.sum() for r in recs])
+        print(f"{args.check} | effort per episode {np.median(effort):.4f} (median)")
+        return
     print(f"task {task}\nppo {cfg}\nweights {weights}", flush=True)
     t0 = time.perf_counter()
 

@@ -12,10 +12,11 @@
 * ``E(t)`` (effort) is the squared joint torque of the control step, integrated over it:
   ``E = dt * mean_j (tau_j / tau_ref_j)^2`` with ``tau_ref`` a share of each joint's torque limit
   (:attr:`~evorew.pour.config.TaskConfig.effort_reference`, 10 %), in seconds. Integrating makes
-  an episode's total effort independent of the control rate, and the reference torque puts the
-  effort of a pour on the scale of the accuracy reward, so that the effort weight the paper
-  mutates changes the behaviour (a smooth pour costs ~0.3, shaking the glass ~3, against a
-  best accuracy credit of w_a = 10).
+  an episode's total effort independent of the control rate. The arm and glass are gravity
+  compensated, so E is what the motion asks of the servos: a smooth pour costs ~0.02 whatever
+  its pace, shaking the glass 1.3-2.4, against a best accuracy credit of w_a = 10. The effort
+  weight the paper mutates therefore moves shaking and jitter, not the pace of a smooth pour
+  (``benchmarks/reward_optimum.py``).
 
 The formula works on numpy and jax arrays alike (weights broadcast against the terms), so the
 batched trainer, the evaluator and tests share this one definition.

@@ -215,10 +215,21 @@ def pour_liquid(
     glass_mat: np.ndarray,
 ) -> None:
     """One control step of the ``stream`` liquid on ``sim``'s arrays: release the spheres that
-    left the glass (contacts on, placed past the lip with the stream's velocity) and put the
-    rest back in their slots in the glass, moving with it."""
+    left the glass (contacts on, placed past the lip with the stream's velocity), put the
+    rest back in their slots in the glass, moving with it, and hang the weight of the liquid
+    still in the glass on the glass.
+
+    The ghost spheres weigh nothing on the glass, so the liquid's weight is carried by the
+    glass's gravity compensation. A Panda controller is told the full liquid as payload; with
+    the liquid in the glass that exactly cancels, so a full glass is compensated for itself
+    only (the compiled model), and the liquid that has left is added to it. The arm holds a
+    full glass with zero torque and, as liquid leaves, the overcompensated lighter glass, as
+    with the particle liquid and a real arm told its full load."""
     q, qd = layout.particle_qpos, layout.particle_dof
     rel = pourer.step(glass_pos, glass_mat, sim.qpos[:, q])
+    b = layout.glass_body
+    gone = (pourer.model.volume0 - pourer.state.volume) * liquid_lib.DENSITY  # [N] kg poured
+    sim.body_gravcomp[:, b] = 1.0 + gone / sim.model.body_mass[b]
     if len(rel.sim):
         sim.set_contacts(
             rel.sim,

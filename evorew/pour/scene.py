@@ -118,7 +118,10 @@ def build_scene(config: TaskConfig) -> Scene:
 
     panda = robot.Panda(action_mode=config.action_mode)
     arena.attach(panda)
-    glass = props.Glass(payload=config.liquid_mass)
+    # A controller is told the full liquid as payload. The particle liquid weighs on the glass
+    # itself; the stream liquid's ghosts do not, so its glass starts compensated for itself
+    # only, and batch.pour_liquid adds the poured liquid to its compensation as it leaves.
+    glass = props.Glass(payload=config.liquid_mass if config.liquid == "particles" else 0.0)
     panda.flange_site.attach(glass.mjcf_model).set_attributes(
         pos=GLASS_IN_FLANGE_POS, quat=GLASS_IN_FLANGE_QUAT
     )

@@ -23,6 +23,9 @@ BACKENDS = ("batch", "loop")
 #: Model fields that can differ between simulations (the stream liquid switches a sphere's
 #: contacts on when it leaves the glass).
 COLLISION_FIELDS = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
+#: Model fields each simulation holds its own copy of: the collision bits, and the bodies'
+#: gravity compensation (the glass's follows the liquid still in it).
+PER_SIM_FIELDS = (*COLLISION_FIELDS, "body_gravcomp")
 #: Warnings that mean a simulation diverged (MuJoCo resets such a simulation itself).
 _DIVERGENCE_WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQACC),
@@ -39,7 +42,8 @@ class Simulator:
     Attributes (after :meth:`step` or :meth:`reset`), all ``[N, ...]`` numpy arrays:
       qpos [N, nq], qvel [N, nv], ctrl [N, nu] (writable: the state the next step starts from),
       geom_contype, geom_conaffinity [N, ngeom], body_contype, body_conaffinity [N, nbody]
-      (per-simulation collision bits; write them with :meth:`set_contacts`),
+      (per-simulation collision bits; write them with :meth:`set_contacts`), body_gravcomp
+      [N, nbody] (per-simulation gravity compensation, writable),
       site_xpos [N, nsite, 3], site_xmat [N, nsite, 9], sensordata [N, nsensordata],
       actuator_force [N, nu], xpos [N, nbody, 3].
     """
@@ -65,14 +69,14 @@ class Simulator:
             self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
             self.sensordata = b.bind("sensordata")
             self.actuator_force, self.xpos = b.bind("actuator_force"), b.bind("xpos")
-            for name in COLLISION_FIELDS:
+            for name in PER_SIM_FIELDS:
                 setattr(self, name, b.expand(name))
             self._warn = b.warning
         else:
             # one model per simulation, so that collision bits can differ between them
             self._models = [copy.copy(model) for _ in range(n)]
             self._datas = [mujoco.MjData(m) for m in self._models]
-            for name in COLLISION_FIELDS:
+            for name in PER_SIM_FIELDS:
                 setattr(self, name, np.tile(getattr(model, name), (n, 1)))
             self.qpos = np.zeros((n, model.nq))
             self.qvel = np.zeros((n, model.nv))
@@ -121,7 +125,7 @@ class Simulator:
 
     def _push(self, i: int, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.qpos[i], self.qvel[i], self.ctrl[i]
-        for name in COLLISION_FIELDS:
+        for name in PER_SIM_FIELDS:
             getattr(m, name)[:] = getattr(self, name)[i]
 
     def _pull(self, i: int, d: mujoco.MjData) -> None:
@@ -132,11 +136,11 @@ class Simulator:
 
     def reset(self, ids: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray) -> None:
         """Reset simulations ``ids`` to rest at ``qpos`` [len(ids), nq] with controls ``ctrl``,
-        and their collision bits to the model's."""
+        and their per-simulation model fields (:data:`PER_SIM_FIELDS`) to the model's."""
         ids = np.asarray(ids, dtype=int)
         if len(ids) == 0:
             return
-        for name in COLLISION_FIELDS:
+        for name in PER_SIM_FIELDS:
             getattr(self, name)[ids] = getattr(self.model, name)
         if self.backend == "batch":
             self._batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
@@ -150,7 +154,7 @@ class Simulator:
                 mujoco.mj_resetData(m, d)
                 d.qpos[:] = qpos[k]
                 d.ctrl[:] = ctrl[k]
-                for name in COLLISION_FIELDS:
+                for name in PER_SIM_FIELDS:
                     getattr(m, name)[:] = getattr(self.model, name)
                 mujoco.mj_forward(m, d)
                 self._pull(i, d)

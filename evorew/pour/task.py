@@ -23,7 +23,7 @@ from evorew.pour.batch import initial_qpos, pour_liquid
 from evorew.pour.config import TaskConfig
 from evorew.pour.observation import observe
 from evorew.pour.scene import load_reading
-from evorew.pour.sim import COLLISION_FIELDS as _COLLISION_FIELDS
+from evorew.pour.sim import PER_SIM_FIELDS as _PER_SIM_FIELDS
 
 
 class PourTask(composer.Task):
@@ -66,7 +66,7 @@ class PourTask(composer.Task):
             self._layout = scene_lib.make_layout(self._scene, physics, self.config)
             self._geometry = measure_lib.make_geometry(self.config, self._layout)
             model = physics.model._model
-            self._collision = {k: getattr(model, k).copy() for k in _COLLISION_FIELDS}
+            self._collision = {k: getattr(model, k).copy() for k in _PER_SIM_FIELDS}
             if self.config.liquid == "stream":
                 liquid = liquid_lib.LiquidModel.from_config(self.config)
                 self._pourer = liquid_lib.Pourer(liquid, 1, self.config.control_dt)
@@ -117,7 +117,7 @@ class PourTask(composer.Task):
         rng = np.random.default_rng(random_state.randint(2**31))
         qpos = initial_qpos(model, self._layout, self.config, rng, mujoco.MjData(model))
         lay = self._layout
-        for name, compiled in self._collision.items():  # the stream switched spheres on
+        for name, compiled in self._collision.items():  # the stream changed these
             getattr(model, name)[:] = compiled
         with physics.reset_context():
             physics.data.qpos[:] = qpos
@@ -168,9 +168,10 @@ class _PhysicsArrays:
     arrays (what :func:`~evorew.pour.batch.pour_liquid` reads and writes)."""
 
     def __init__(self, physics):
-        self._model = physics.model._model
+        self._model = self.model = physics.model._model
         self.qpos = physics.data.qpos[None]  # views: writes reach the physics
         self.qvel = physics.data.qvel[None]
+        self.body_gravcomp = self._model.body_gravcomp[None]
 
     def set_contacts(self, sims, geoms, bodies, contype: int, conaffinity: int) -> None:
         m = self._model

@@ -10,6 +10,9 @@ ACTIVATIONS = ("tanh", "relu", "elu", "silu")
 #: Learning-rate schedules: ``linear`` anneals to 0 over the run, ``constant`` keeps ``lr``.
 LR_SCHEDULES = ("linear", "constant")
 
+#: Which policy a run hands back: the best by its training return, or the last.
+KEEP = ("best", "last")
+
 #: Fields that decide the shapes and meaning of the network parameters; a checkpoint can only
 #: initialise a learner whose config agrees on these.
 ARCHITECTURE_FIELDS = ("actor_hidden", "critic_hidden", "activation", "normalize_obs")
@@ -71,12 +74,27 @@ class PPOConfig:
     """Clip normalised observations to +- this (> 0; only with ``normalize_obs``)."""
     total_env_steps: int = 1_000_000
     """Env steps per member for the whole run; rounded down to whole updates (>= E * T)."""
+    keep: str = "best"
+    """Which policy a member hands back, one of :data:`KEEP`: ``best``, the one that acted in
+    the ``keep_window`` updates whose training episodes returned the most on average (PPO can
+    learn a pour and drift off it later in the run; BENCHMARKS.md), or ``last``, the final
+    update's."""
+    keep_window: int = 5
+    """Updates averaged when ``keep="best"`` compares returns (at least 1); at the pour's
+    settings one update finishes ~16 episodes per member."""
 
     def __post_init__(self) -> None:
         def bad(name: str, need: str) -> ValueError:
             return ValueError(f"PPOConfig.{name} must be {need}, got {getattr(self, name)!r}")
 
-        ints = ("envs_per_member", "rollout_steps", "epochs", "minibatches", "total_env_steps")
+        ints = (
+            "envs_per_member",
+            "rollout_steps",
+            "epochs",
+            "minibatches",
+            "total_env_steps",
+            "keep_window",
+        )
         for name in ints:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -110,6 +128,8 @@ class PPOConfig:
             raise bad("activation", f"one of {ACTIVATIONS}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise bad("lr_schedule", f"one of {LR_SCHEDULES}")
+        if self.keep not in KEEP:
+            raise bad("keep", f"one of {KEEP}")
         for name in ("clip_value_loss", "normalize_advantages", "scale_rewards", "normalize_obs"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "a bool")

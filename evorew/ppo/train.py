@@ -59,7 +59,9 @@ class TrainResult:
     """Outcome of :func:`train_population`.
 
     Attributes:
-      checkpoints: one :class:`Checkpoint` per member, in member order.
+      checkpoints: one :class:`Checkpoint` per member, in member order: the policy
+        ``config.keep`` chose (its ``meta`` says which update: ``kept_update``, -1 for the last,
+        and the windowed training return it was chosen by, ``kept_return``).
       metrics: one row per (member, update). Columns: member, update, env_steps (per member,
         cumulative), return (mean undiscounted return of the episodes that finished in this
         update, NaN if none), accuracy / effort (mean per-episode sums of the weighted accuracy
@@ -140,6 +142,7 @@ def train_population(
     rows: list[dict] = []
     bar = _progress(config.num_updates, progress)
     shown = {"return": {}, "poured_fraction": {}}  # last finite value per member, for the bar
+    keeper = _Keeper(p, config)
     start = time.perf_counter()
     for u in range(config.num_updates):
         t0 = time.perf_counter()
@@ -167,11 +170,13 @@ def train_population(
                 diverged += np.asarray(info["diverged"], bool).reshape(n)
         last = norm(states.obs_stats, obs.reshape(p, e, d))
         rollout = Rollout(**{k: np.swapaxes(v, 0, 1) for k, v in buf.items()}, last_obs=last)
+        acted = states  # the policy that collected this rollout (arrays are immutable)
         states, m = update(states, rollout, w_dev)
         m = jax.tree.map(np.asarray, m)
         now = time.perf_counter()
         sps = n * t_steps / (now - t0)
         ep = tracker.process(m, buf["dones"].reshape(t_steps, n), info_buf, p, e)
+        keeper.observe(u, acted, [ep[i]["return"] for i in range(p)])
         new_rows = []
         for i in range(p):
             row = {
@@ -205,7 +210,7 @@ def train_population(
     wall = time.perf_counter() - start
     ckpts = [
         Checkpoint.from_member(
-            jax.tree.map(lambda x, i=i: x[i], states),
+            keeper.member(i, states),
             config,
             weights[i],
             d,
@@ -215,11 +220,55 @@ def train_population(
                 "env_steps": config.num_updates * config.batch_size,
                 "updates": config.num_updates,
                 "inherited": bool(init is not None and init[i] is not None),
+                "kept_update": keeper.update[i],
+                "kept_return": keeper.best[i] if np.isfinite(keeper.best[i]) else None,
             },
         )
         for i in range(p)
     ]
     return TrainResult(ckpts, pd.DataFrame(rows), wall)
+
+
+class _Keeper:
+    """Keeps each member's best policy by its training return (``PPOConfig.keep == "best"``).
+
+    After every update it sees the returns of the episodes that finished in it; once a member
+    has ``keep_window`` finite returns in a row, their mean is the score of the policy that
+    acted in the window's last update, and the best-scoring one is copied to the host. A window
+    only scores when it beats the best by more than noise would (0.5 % of |best|), so that a
+    long plateau keeps its later policy rather than its first.
+    """
+
+    def __init__(self, p: int, config: PPOConfig):
+        self.enabled = config.keep == "best"
+        self.window = config.keep_window
+        self.recent: list[list[float]] = [[] for _ in range(p)]
+        self.best = [float("-inf")] * p
+        self.update = [-1] * p
+        self.states: list[Any] = [None] * p
+
+    def observe(self, u: int, acted: Any, returns: Sequence[float]) -> None:
+        if not self.enabled:
+            return
+        for i, r in enumerate(returns):
+            if not np.isfinite(r):
+                continue  # no episode finished in this update: the window waits
+            q = self.recent[i]
+            q.append(float(r))
+            del q[: -self.window]
+            if len(q) < self.window:
+                continue
+            score = float(np.mean(q))
+            b = self.best[i]
+            if not np.isfinite(b) or score >= b + 0.005 * abs(b):
+                self.best[i], self.update[i] = score, u
+                self.states[i] = jax.tree.map(lambda x, i=i: np.asarray(x[i]), acted)
+
+    def member(self, i: int, final: Any) -> Any:
+        """Member ``i``'s state to hand back: the kept one, else the final one."""
+        if self.states[i] is not None:
+            return self.states[i]
+        return jax.tree.map(lambda x: x[i], final)
 
 
 def _init_states(seeds, d, a, config, init):

@@ -141,3 +141,46 @@ def test_nonfinite_env_output_is_counted_and_does_not_poison_learning():
     assert np.isfinite(m[["loss", "value_loss", "reward_mean"]].to_numpy()).all()
     obs = np.zeros((3, PointMassEnv.obs_dim), np.float32)
     assert np.isfinite(res.checkpoints[0].policy()(obs)).all()
+
+
+class TurncoatEnv(PointMassEnv):
+    """Pays for reaching the target for its first ``flip`` steps, then (less) for leaving it: a
+    policy that learns the task and is then taught to lose it, for lower returns than it had
+    (PPO's late drift, made sure)."""
+
+    flip = 15 * LEARN.rollout_steps
+
+    def reset(self, seed):
+        self.calls = 0
+        return super().reset(seed)
+
+    def step(self, action):
+        obs, terms, done, info = super().step(action)
+        self.calls += 1
+        if self.calls > self.flip:
+            terms[:, 0] *= -0.3
+        return obs, terms, done, info
+
+
+@pytest.mark.slow
+def test_keep_best_hands_back_the_policy_from_before_a_drift():
+    w = np.array([[1.0, 100.0, 0.0]])
+    best = train_population(lambda n, s: TurncoatEnv(n, s), w, [0], LEARN, progress=False)
+    last = train_population(
+        lambda n, s: TurncoatEnv(n, s), w, [0], LEARN.replace(keep="last"), progress=False
+    )
+    ret = best.metrics["return"].to_numpy()
+    meta = best.checkpoints[0].meta
+    assert 0 < meta["kept_update"] <= 15 and meta["kept_return"] > ret[-5:].mean() + 0.1
+    assert last.checkpoints[0].meta["kept_update"] == -1
+    dist_best, _ = evaluate(best.checkpoints[0])
+    dist_last, _ = evaluate(last.checkpoints[0])
+    assert dist_best < 0.2 < dist_last  # the kept policy still reaches the target
+    assert best.metrics.drop(columns=TIMING).equals(last.metrics.drop(columns=TIMING))
+
+
+def test_keep_is_validated():
+    with pytest.raises(ValueError, match="keep"):
+        PPOConfig(keep="first")
+    with pytest.raises(ValueError, match="keep_window"):
+        PPOConfig(keep_window=0)
