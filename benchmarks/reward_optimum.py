@@ -33,15 +33,11 @@ W_T = (1.0, 2.5, 4.0, 5.5, 7.0)
 W_E = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
-def score(records, config: TaskConfig, w_t: float, w_e: float, effort_scale: float) -> np.ndarray:
-    """[n] episode returns of ``records`` under the weights (the env's accuracy term)."""
-    out = []
-    for r in records:
-        g = credited_fraction(r.scale_mass / r.target_mass, config.overfill_penalty)
-        acc = np.diff(np.concatenate([[0.0], g]))
-        w = RewardWeights(w_a=RewardWeights().w_a, w_t=w_t, w_e=w_e)
-        out.append(reward(acc, r.time, effort_scale * r.effort, w).sum())
-    return np.array(out)
+def score(records, w_t: float, w_e: float, effort_scale: float = 1.0) -> np.ndarray:
+    """[n] episode returns of ``records`` under the weights: the reward the learner gets,
+    from the terms the env recorded (accuracy A and effort E per step)."""
+    w = RewardWeights(w_a=RewardWeights().w_a, w_t=w_t, w_e=w_e)
+    return np.array([reward(r.accuracy, r.time, effort_scale * r.effort, w).sum() for r in records])
 
 
 def main() -> None:
@@ -67,16 +63,18 @@ def main() -> None:
             f"{effort[i]:.4f}"
         )
     for k in (float(v) for v in args.effort_scale.split(",")):
-        print(f"\neffort x {k:g}: time to target s of the return-optimal pour (w_t rows, w_e cols)")
-        print("  w_t \\ w_e | " + " | ".join(f"{we:5.2f}" for we in W_E) + " | ratio 7 s / 1 s")
+        print(f"\neffort x {k:g}: time to target s of the return-optimal pour (w_t rows, w_e cols; "
+            "none: not pouring beats every pour, or the best pour misses 0.8 x the target)")
+        print("  w_t \\ w_e | " + " | ".join(f"{we:5.2f}" for we in W_E))
         best = {}
         for wt in W_T:
             row = []
             for we in W_E:
-                ret = score(recs, config, wt, we, k)
+                ret = score(recs, wt, we, k)
                 i = int(np.argmax(ret))
-                best[wt, we] = ttt[i]
-                row.append(f"{ttt[i]:5.2f}")
+                # holding the full glass still is worth 0 (nothing poured, no torque needed)
+                best[wt, we] = ttt[i] if ret[i] > 0 else np.nan
+                row.append(f"{ttt[i]:5.2f}" if ret[i] > 0 else " none")
             print(f"  {wt:9.1f} | " + " | ".join(row))
         ratios = [best[W_T[-1], we] / best[W_T[0], we] for we in W_E]
         print("  ratio w_t 7 / 1 per w_e: " + " ".join(f"{r:.2f}" for r in ratios))
