@@ -63,8 +63,10 @@ def main() -> None:
             f"{effort[i]:.4f}"
         )
     for k in (float(v) for v in args.effort_scale.split(",")):
-        print(f"\neffort x {k:g}: time to target s of the return-optimal pour (w_t rows, w_e cols; "
-            "none: not pouring beats every pour, or the best pour misses 0.8 x the target)")
+        print(
+            f"\neffort x {k:g}: time to target s of the return-optimal pour (w_t rows, w_e cols; "
+            "none: not pouring beats every pour, or the best pour misses 0.8 x the target)"
+        )
         print("  w_t \\ w_e | " + " | ".join(f"{we:5.2f}" for we in W_E))
         best = {}
         for wt in W_T:
@@ -78,9 +80,7 @@ def main() -> None:
             print(f"  {wt:9.1f} | " + " | ".join(row))
         ratios = [best[W_T[-1], we] / best[W_T[0], we] for we in W_E]
         print("  ratio w_t 7 / 1 per w_e: " + " ".join(f"{r:.2f}" for r in ratios))
-    print(
-        "\nmarginal value of arriving 1 s sooner, (w_a / w_t) exp(-T / w_t), at T = 2 / 3 / 5 s:"
-    )
+    print("\nmarginal value of arriving 1 s sooner, (w_a / w_t) exp(-T / w_t), at T = 2 / 3 / 5 s:")
     w_a = RewardWeights().w_a
     for wt in W_T:
         v = [w_a / wt * np.exp(-t / wt) for t in (2.0, 3.0, 5.0)]

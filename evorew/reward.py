@@ -13,8 +13,9 @@
   ``E = dt * mean_j (tau_j / tau_ref_j)^2`` with ``tau_ref`` a share of each joint's torque limit
   (:attr:`~evorew.pour.config.TaskConfig.effort_reference`, 10 %), in seconds. Integrating makes
   an episode's total effort independent of the control rate. The arm and glass are gravity
-  compensated, so E is what the motion asks of the servos: a smooth pour costs ~0.02 whatever
-  its pace, shaking the glass 1.3-2.4, against a best accuracy credit of w_a = 10. The effort
+  compensated, so E is what the motion and the lightened glass ask of the servos: a smooth
+  pour costs 0.04-0.09 whatever its pace, shaking the glass 1.3-2.4, against a best accuracy
+  credit of w_a = 10. The effort
   weight the paper mutates therefore moves shaking and jitter, not the pace of a smooth pour
   (``benchmarks/reward_optimum.py``).
 

@@ -86,9 +86,10 @@ class TaskConfig:
     effort term is ``E = dt * mean_j (tau_j / (effort_reference * tau_max_j))^2`` per control
     step, so an episode's effort does not depend on the control rate. 0.1 is the torque action
     mode's full scale (8.7 N m shoulder, 1.2 N m wrist). The arm and glass are gravity
-    compensated, so effort is what the motion asks of the servos: a smooth pour costs ~0.02
-    whatever its pace (0.014 at 0.3 rad/s, 0.03 at 3 rad/s), shaking the glass 1.3-2.4
-    (``evorew.reward``; ``benchmarks/reward_optimum.py``)."""
+    compensated (the liquid's weight included as it pours), so effort is what the motion and
+    the lightened glass ask of the servos: a smooth pour costs 0.04-0.09 whatever its pace
+    (0.04 at 0.3 rad/s, 0.08 at 3 rad/s; most of it is holding the lighter glass after the
+    pour), shaking the glass 1.3-2.4 (``evorew.reward``; ``benchmarks/reward_optimum.py``)."""
     overfill_penalty: float = 2.0
     """Slope of the accuracy credit past the target (``evorew.reward.credited_fraction``): an
     overfill costs twice an underfill of the same size, since liquid poured too much cannot be

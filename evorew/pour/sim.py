@@ -20,7 +20,7 @@ import numpy as np
 from evorew.pour.scene import Layout
 
 BACKENDS = ("batch", "loop")
-#: Model fields that can differ between simulations (the stream liquid switches a sphere's
+#: Collision bits that can differ between simulations (the stream liquid switches a sphere's
 #: contacts on when it leaves the glass).
 COLLISION_FIELDS = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
 #: Model fields each simulation holds its own copy of: the collision bits, and the bodies'
@@ -73,7 +73,7 @@ class Simulator:
                 setattr(self, name, b.expand(name))
             self._warn = b.warning
         else:
-            # one model per simulation, so that collision bits can differ between them
+            # one model per simulation, so that PER_SIM_FIELDS can differ between them
             self._models = [copy.copy(model) for _ in range(n)]
             self._datas = [mujoco.MjData(m) for m in self._models]
             for name in PER_SIM_FIELDS:

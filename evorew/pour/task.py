@@ -66,7 +66,7 @@ class PourTask(composer.Task):
             self._layout = scene_lib.make_layout(self._scene, physics, self.config)
             self._geometry = measure_lib.make_geometry(self.config, self._layout)
             model = physics.model._model
-            self._collision = {k: getattr(model, k).copy() for k in _PER_SIM_FIELDS}
+            self._compiled = {k: getattr(model, k).copy() for k in _PER_SIM_FIELDS}
             if self.config.liquid == "stream":
                 liquid = liquid_lib.LiquidModel.from_config(self.config)
                 self._pourer = liquid_lib.Pourer(liquid, 1, self.config.control_dt)
@@ -117,7 +117,7 @@ class PourTask(composer.Task):
         rng = np.random.default_rng(random_state.randint(2**31))
         qpos = initial_qpos(model, self._layout, self.config, rng, mujoco.MjData(model))
         lay = self._layout
-        for name, compiled in self._collision.items():  # the stream changed these
+        for name, compiled in self._compiled.items():  # the stream changed these
             getattr(model, name)[:] = compiled
         with physics.reset_context():
             physics.data.qpos[:] = qpos
