@@ -1,19 +1,24 @@
-"""What pace does the paper's reward prefer? The return-optimal pour among scripted ones.
+"""Does hurrying cost? The return-optimal scripted pour per weight pair, metered as a policy meters.
 
-PPO can only find what the reward pays for. This benchmark scores a family of scripted pours
-(the zoo's base pour: tilt towards the container at a steady rate ``omega``, turn back once
-``stop`` of the target has left the glass; joint servos, no rate limit) under the paper's reward
-``R = exp(-t / w_t) w_a A - w_e E`` for each weight pair of the 5 x 5 grid, and prints which
-pour each pair's return prefers and how fast it is.
+PPO can only find what the reward pays for. This benchmark runs closed-loop scripted pours on
+the default (randomised) task and scores them under the paper's reward
+``R = exp(-t / w_t) w_a A - w_e E`` for every weight pair of the 5 x 5 grid.
 
-If the reward traded speed against effort or accuracy, the preferred pour would slow down as
-w_t grows. On this task it does not: fast pours are as accurate as slow ones and cost
-almost the same effort, so every weight pair prefers about the fastest pour. w_t then
-decides whether a pour is worth learning, not its pace (BENCHMARKS.md, "Does w_t set the time
-preference?"). ``--effort-scale`` multiplies the effort term, which is what a smaller
-``TaskConfig.effort_reference`` does (scale k = (0.1 / reference)^2).
+The script sees only what the policy sees: it tips the glass quickly to a pre-tilt just short of
+the flow, then tilts on at a steady pace ``omega`` (rad/s) and tips back to a resting tilt, at
+the robot's fastest, once the scale's *display* (the filtered reading in the observation)
+reaches ``stop`` x the target. It never reads the liquid left in the glass, the particle
+counts or the episode's drawn liquid and container. Each pace gets the turn-back rule ``stop``
+that maximises its mean credited accuracy, one rule for all episodes, as a policy must use one.
 
-    python benchmarks/reward_optimum.py [--effort-scale 1,25,100] [--seed 0]
+Prints per pace: the best ``stop``, mean and spread of the credited accuracy and of the final
+fill, stream duration (first particle out to the target in the container) and effort; then,
+per weight pair, the return-optimal pace and its stream duration, and whether not pouring at
+all beats every pour (``none``). Required by the task (issue "Make the weights matter"): mean
+credited accuracy <= 0.85 at the fastest pace and >= 0.93 at the slowest; the fill's spread
+grows with pace; for every w_e the optimal stream at w_t = 7 s lasts >= 1.5x that at w_t = 1 s.
+
+    python benchmarks/reward_optimum.py [--episodes 20] [--seed 0]
 """
 
 from __future__ import annotations
@@ -23,68 +28,136 @@ import time
 
 import numpy as np
 
-from evorew.pour import zoo
+from evorew.pour import actions
+from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
+from evorew.pour.episode import CONTAINER, GLASS, target_count
 from evorew.reward import RewardWeights, credited_fraction, reward
 
-OMEGAS = np.round(np.geomspace(0.3, 3.0, 12), 3)
-STOPS = (0.7, 0.8, 0.9)
+OMEGAS = (0.2, 0.35, 0.6, 1.0, 1.6, 2.5)
+STOPS = (0.55, 0.65, 0.75, 0.85, 0.95)
+PRE_TILT = 1.0
+REST_TILT = 0.3
 W_T = (1.0, 2.5, 4.0, 5.5, 7.0)
 W_E = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
-def score(records, w_t: float, w_e: float, effort_scale: float = 1.0) -> np.ndarray:
-    """[n] episode returns of ``records`` under the weights: the reward the learner gets,
-    from the terms the env recorded (accuracy A and effort E per step)."""
-    w = RewardWeights(w_a=RewardWeights().w_a, w_t=w_t, w_e=w_e)
-    return np.array([reward(r.accuracy, r.time, effort_scale * r.effort, w).sum() for r in records])
+def run(config: TaskConfig, episodes: int, seed: int) -> dict[str, np.ndarray]:
+    """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch.
+
+    Returns arrays over the batch: ``omega``, ``stop`` [N]; ``terms`` [T, N, 3]; ``fill``
+    (final scale fraction), ``stream`` (s), ``effort`` [N]."""
+    grid = [(w, s) for w in OMEGAS for s in STOPS]
+    n = len(grid) * episodes
+    omega = np.repeat([g[0] for g in grid], episodes)
+    stop = np.repeat([g[1] for g in grid], episodes)
+    # episode e of every pair sees the same draw: seeds depend on the episode index only
+    seeds = np.tile(np.arange(episodes) + 1000 * seed, len(grid))
+    env = BatchEnv(n, seed=seeds, config=config, autoreset=False, threads=0)
+    lo, hi = actions.pose_limits(config)
+    tilt = np.zeros(n)
+    back = np.zeros(n, bool)
+    terms, glass, inside = [], [], []
+    dt = config.control_dt
+    for _ in range(config.episode_steps):
+        back |= env.scale_display >= stop
+        ahead = np.where(tilt < PRE_TILT, PRE_TILT, tilt + omega * dt)
+        tilt = np.where(back, REST_TILT, np.minimum(ahead, hi[3]))
+        a = np.zeros((n, env.act_dim))
+        a[:, 3] = 2 * (tilt - lo[3]) / (hi[3] - lo[3]) - 1
+        _, t, _, _ = env.step(a)
+        terms.append(t)
+        glass.append(env.last.counts[:, GLASS])
+        inside.append(env.last.counts[:, CONTAINER])
+    terms = np.stack(terms)
+    time_ = (np.arange(config.episode_steps) + 1) * dt
+    glass, inside = np.stack(glass), np.stack(inside)
+    need = np.array(
+        [
+            target_count(_Masses(config.target_mass, env.episode_params(i)["particle_mass"]))
+            for i in range(n)
+        ]
+    )
+    first = _first(glass < config.n_particles, time_)
+    reach = _first(inside >= need[None], time_)
+    return {
+        "omega": omega,
+        "stop": stop,
+        "terms": terms,
+        "fill": env.last.fraction.copy(),
+        "stream": reach - first,
+        "effort": terms[:, :, 2].sum(0),
+    }
+
+
+class _Masses:
+    def __init__(self, target_mass: float, particle_mass: float):
+        self.target_mass, self.particle_mass = target_mass, particle_mass
+
+
+def _first(mask: np.ndarray, time_: np.ndarray) -> np.ndarray:
+    """[N] first time a [T, N] mask holds (NaN if never)."""
+    hit = mask.any(0)
+    return np.where(hit, time_[np.argmax(mask, 0)], np.nan)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--effort-scale", default="1,25,100", help="comma-separated factors on E")
+    ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     config = TaskConfig()
-    params = [dict(omega=float(w), tilt=1.85, dx=0.01, stop=s) for w in OMEGAS for s in STOPS]
     t0 = time.perf_counter()
-    recs = zoo.run_scripts(["base_pour"] * len(params), params, args.seed, config)
-    print(f"{len(recs)} scripted pours in {time.perf_counter() - t0:.0f} s\n")
-    ttt = np.array([r.time_to_target for r in recs])
-    effort = np.array([r.effort.sum() for r in recs])
-    credit = np.array(
-        [credited_fraction(r.scale_mass[-1] / r.target_mass, config.overfill_penalty) for r in recs]
+    r = run(config, args.episodes, args.seed)
+    print(
+        f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace and "
+        f"rule) in {time.perf_counter() - t0:.0f} s\n"
     )
-    print("omega rad/s | best stop | credited accuracy | time to target s | effort E")
+    credit = credited_fraction(r["fill"], config.overfill_penalty)
+    t = (np.arange(config.episode_steps) + 1) * config.control_dt
+    print("omega rad/s | best stop | credited mean | fill mean +- sd | stream s | effort E")
+    best = {}
     for w in OMEGAS:
-        i = max((k for k, p in enumerate(params) if p["omega"] == w), key=lambda k: credit[k])
+        stops = {s: credit[(r["omega"] == w) & (r["stop"] == s)].mean() for s in STOPS}
+        s = max(stops, key=stops.get)
+        k = (r["omega"] == w) & (r["stop"] == s)
+        best[w] = s
         print(
-            f"{w:11.2f} | {params[i]['stop']:9.1f} | {credit[i]:17.2f} | {ttt[i]:16.2f} | "
-            f"{effort[i]:.4f}"
+            f"{w:11.2f} | {s:9.2f} | {credit[k].mean():13.3f} | "
+            f"{r['fill'][k].mean():5.2f} +- {r['fill'][k].std():4.2f} | "
+            f"{np.nanmedian(r['stream'][k]):8.2f} | {r['effort'][k].mean():8.2f}"
         )
-    for k in (float(v) for v in args.effort_scale.split(",")):
-        print(
-            f"\neffort x {k:g}: time to target s of the return-optimal pour (w_t rows, w_e cols; "
-            "none: not pouring beats every pour, or the best pour misses 0.8 x the target)"
-        )
-        print("  w_t \\ w_e | " + " | ".join(f"{we:5.2f}" for we in W_E))
-        best = {}
+    print("\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s)")
+    print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in W_T))
+    for we in W_E:
+        cells = []
         for wt in W_T:
-            row = []
-            for we in W_E:
-                ret = score(recs, wt, we, k)
-                i = int(np.argmax(ret))
-                # holding the full glass still is worth 0 (nothing poured, no torque needed)
-                best[wt, we] = ttt[i] if ret[i] > 0 else np.nan
-                row.append(f"{ttt[i]:5.2f}" if ret[i] > 0 else " none")
-            print(f"  {wt:9.1f} | " + " | ".join(row))
-        ratios = [best[W_T[-1], we] / best[W_T[0], we] for we in W_E]
-        print("  ratio w_t 7 / 1 per w_e: " + " ".join(f"{r:.2f}" for r in ratios))
-    print("\nmarginal value of arriving 1 s sooner, (w_a / w_t) exp(-T / w_t), at T = 2 / 3 / 5 s:")
-    w_a = RewardWeights().w_a
-    for wt in W_T:
-        v = [w_a / wt * np.exp(-t / wt) for t in (2.0, 3.0, 5.0)]
-        print(f"  w_t {wt:3.1f}: " + " / ".join(f"{x:.2f}" for x in v))
+            wts = RewardWeights(w_t=wt, w_e=we)
+            ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
+            still = -we * _hold_effort(config)
+            means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in OMEGAS}
+            w_best = max(means, key=means.get)
+            k = (r["omega"] == w_best) & (r["stop"] == best[w_best])
+            if means[w_best] < still:
+                cells.append(f"{'none':>13}")
+            else:
+                cells.append(f"{w_best:5.2f} ({np.nanmedian(r['stream'][k]):4.2f})")
+        print(f"{we:9.2f} | " + " | ".join(f"{c:>13}" for c in cells))
+
+
+def _hold_effort(config: TaskConfig) -> float:
+    """Effort of an episode that holds the glass still at the home pose (not pouring)."""
+    env = BatchEnv(4, seed=7, config=config, autoreset=False)
+    total = np.zeros(4)
+    for _ in range(config.episode_steps):
+        _, t, _, _ = env.step(np.tile(_hold_action(config), (4, 1)))
+        total += t[:, 2]
+    return float(total.mean())
+
+
+def _hold_action(config: TaskConfig) -> np.ndarray:
+    lo, hi = actions.pose_limits(config)
+    return 2 * (np.zeros(6) - lo) / (hi - lo) - 1
 
 
 if __name__ == "__main__":

@@ -47,6 +47,8 @@ class Command:
         centre's offset from home (m), tilt, yaw and side roll (rad).
       goal: [N, 6] the low-pass filtered pose the actions ask for, which ``pose`` follows at the
         rate limits (``glass_pose``).
+      target_qd: [N, 7] the joint targets' velocity (``glass_pose``: the targets move within the
+        Panda's joint velocity and acceleration limits, :func:`limit_joints`).
       last: [N, A] the last action, clipped to [-1, 1].
     """
 
@@ -54,6 +56,7 @@ class Command:
     pose: np.ndarray
     goal: np.ndarray
     last: np.ndarray
+    target_qd: np.ndarray
 
     def restart(self, ids: np.ndarray, fresh: Command) -> None:
         """Put simulations ``ids`` back to ``fresh`` (their episode restarts), every field."""
@@ -102,7 +105,7 @@ def initial_command(q: np.ndarray, config: TaskConfig) -> Command:
     pose = np.zeros((len(q), 6))
     pose[:, 3] = config.init_tilt
     last = np.zeros((len(q), action_dim(config)))
-    return Command(np.array(q, dtype=np.float64), pose, pose.copy(), last)
+    return Command(np.array(q, dtype=np.float64), pose, pose.copy(), last, np.zeros((len(q), 7)))
 
 
 def command_observation(command: Command, config: TaskConfig) -> np.ndarray:
@@ -139,5 +142,29 @@ def action_to_ctrl(
     down = up.copy()
     down[3] = config.pose_untilt_rate * dt  # tipping back, to stop the flow, may be quicker
     command.pose = command.pose + np.clip(command.goal - command.pose, -down, up)
-    command.target_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
+    wanted_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
+    command.target_q, command.target_qd = limit_joints(
+        command.target_q, command.target_qd, wanted_q, dt
+    )
     return command.target_q
+
+
+def limit_joints(
+    q: np.ndarray, qd: np.ndarray, wanted: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move joint targets ``q`` [N, 7] (velocity ``qd``) towards ``wanted`` within the Panda's
+    joint velocity and acceleration limits (:data:`robot.QD_MAX`, :data:`robot.QDD_MAX`).
+
+    Time-optimal braking: the velocity asked for is the largest from which the joint can still
+    stop at ``wanted`` (``sqrt(2 a_max |error|)``, at most ``v_max``, and no more than reaches it
+    in one step), approached within the acceleration limit. So the servo targets never ask for
+    more than the robot can do, and an abrupt command becomes the fastest motion the Panda
+    makes. Returns the new ``(q, qd)``."""
+    err = wanted - q
+    v_max, a_max = robot.QD_MAX, robot.QDD_MAX
+    brake = np.sqrt(2.0 * a_max * np.abs(err))
+    v_want = np.sign(err) * np.minimum(np.minimum(v_max, brake), np.abs(err) / dt)
+    qd = qd + np.clip(v_want - qd, -a_max * dt, a_max * dt)
+    qd = np.clip(qd, -v_max, v_max)
+    q = np.clip(q + qd * dt, robot.Q_MIN, robot.Q_MAX)
+    return q, qd

@@ -7,6 +7,8 @@ Python; rewards are not computed here (the learner applies each member's weights
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 
@@ -14,7 +16,7 @@ from evorew.pour import actions, props, robot, scene
 from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour.config import TaskConfig
-from evorew.pour.episode import GLASS, RIM, SPILLED
+from evorew.pour.episode import RIM, SPILLED
 from evorew.pour.observation import obs_dim, observe
 from evorew.pour.sim import Simulator
 
@@ -24,7 +26,11 @@ class BatchEnv:
 
     Args:
       num_envs: N.
-      seed: seed of the initial-pose randomisation (``reset(seed)`` reseeds).
+      seed: an int, or an int array [N] of per-simulation seeds. Simulation ``i``'s ``k``-th
+        episode (its initial pose and, with ``TaskConfig.randomise``, its liquid and container)
+        is drawn from ``(seed, i, k)`` for an int seed and from ``(seed[i], k)`` for an array,
+        so it depends on nothing else: not on N, nor on the other simulations.
+        ``reset(seed)`` reseeds.
       config: the task; defaults to ``TaskConfig()``.
       backend: ``"batch"`` (mujoco.batch) or ``"loop"`` (a loop over MjData).
       autoreset: reset finished simulations inside :meth:`step` (training); evaluators turn it
@@ -35,7 +41,7 @@ class BatchEnv:
     def __init__(
         self,
         num_envs: int,
-        seed: int = 0,
+        seed: int | np.ndarray = 0,
         config: TaskConfig | None = None,
         backend: str = "batch",
         autoreset: bool = True,
@@ -44,59 +50,101 @@ class BatchEnv:
         self.config = config or TaskConfig()
         self.model, self.layout, _ = scene.compile_scene(self.config)
         self.geometry = measure_lib.make_geometry(self.config, self.layout)
-        self.sim = Simulator(self.model, self.layout, num_envs, backend, threads)
-        self.num_envs, self.obs_dim = num_envs, obs_dim(self.config)
-        self.act_dim = actions.action_dim(self.config)
-        self.control_dt = self.config.control_dt
+        lay, cfg = self.layout, self.config
+        # the controller is told the nominal payload: the glass's gravity compensation lifts it
+        self.model.body_gravcomp[lay.glass_body] = 1.0 + cfg.liquid_mass / float(
+            self.model.body_mass[lay.glass_body]
+        )
+        self._container_body = self.model.body("scale/base").id
+        self.sim = Simulator(self.model, lay, num_envs, backend, threads)
+        self.num_envs, self.obs_dim = num_envs, obs_dim(cfg)
+        self.act_dim = actions.action_dim(cfg)
+        self.control_dt = cfg.control_dt
         self.autoreset = autoreset
-        self._rng = np.random.default_rng(seed)
         self._kin = None  # scratch MjData for forward kinematics at reset
         n = num_envs
-        self.pourer = (
-            liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(self.config), n, self.control_dt)
-            if self.config.liquid == "stream"
-            else None
-        )
+        self.pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(cfg), n, self.control_dt)
         self.steps = np.zeros(n, dtype=np.int64)
         self.credit = np.zeros(n)
-        self.command = actions.initial_command(np.tile(robot.Q_HOME, (n, 1)), self.config)
+        self.scale_display = np.zeros(n)
+        self.container_centre = np.tile(self.geometry.container_centre, (n, 1))
+        self.command = actions.initial_command(np.tile(robot.Q_HOME, (n, 1)), cfg)
         self.episode_count = np.zeros(n, dtype=np.int64)
         self.last: measure_lib.Measurement | None = None
         self.diverged_total = 0
         self.reset(seed)
 
     # -- resets ---------------------------------------------------------------------------------
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Reset every simulation; returns the first observations [N, obs_dim] float32."""
-        if seed is not None:
-            self._rng = np.random.default_rng(seed)
-        self._reset_ids(np.arange(self.num_envs))
-        self.last = self._measure()
-        return self._obs(self.last)
+    def reset(self, seed: int | np.ndarray | None = None) -> np.ndarray:
+        """Reset every simulation; returns the first observations [N, obs_dim] float32.
 
-    def _reset_ids(self, ids: np.ndarray) -> None:
+        With a ``seed`` (see the class docstring) the episode counts restart from 0."""
+        if seed is not None:
+            self._entropy = _sim_entropy(seed, self.num_envs)
+            self.episode_count[:] = 0
+        self.reset_sims(np.arange(self.num_envs))
+        self.last = self._measure()
+        return self._obs()
+
+    def episode_rng(self, i: int) -> np.random.Generator:
+        """The generator of simulation ``i``'s current episode (its seed and episode count)."""
+        return np.random.default_rng([*self._entropy[i], int(self.episode_count[i])])
+
+    def reset_sims(self, ids: np.ndarray) -> None:
+        """Start a new episode in simulations ``ids``, each drawn from its own seed and episode
+        count (:meth:`episode_rng`); the others are untouched."""
+        ids = np.asarray(ids, dtype=int)
         if self._kin is None:
             self._kin = mujoco.MjData(self.model)
+        cfg, lay = self.config, self.layout
+        draws = [_draw_episode(self.episode_rng(i), cfg) for i in ids]
         qpos = (
-            np.stack(
-                [
-                    initial_qpos(self.model, self.layout, self.config, self._rng, self._kin)
-                    for _ in ids
-                ]
-            )
+            np.stack([initial_qpos(self.model, lay, cfg, d.rng, self._kin) for d in draws])
             if len(ids)
             else np.zeros((0, self.model.nq))
         )
-        fresh = actions.initial_command(qpos[:, self.layout.arm_qpos], self.config)
+        fresh = actions.initial_command(qpos[:, lay.arm_qpos], cfg)
         self.command.restart(ids, fresh)
-        ctrl = fresh.target_q if self.config.action_mode != "torque" else np.zeros((len(ids), 7))
+        ctrl = fresh.target_q if cfg.action_mode != "torque" else np.zeros((len(ids), 7))
         self.sim.reset(ids, qpos, ctrl)
-        if self.pourer is not None:
-            gpos, _ = self.glass_pose()
-            self.pourer.reset(ids, gpos[ids])
+        if len(ids):
+            volume0 = np.array([d.liquid_mass for d in draws]) / liquid_lib.DENSITY
+            shift = np.array([[d.container_dx, d.container_dy, 0.0] for d in draws])
+            self.container_centre[ids] = self.geometry.container_centre + shift
+            self.sim.body_pos[ids, self._container_body] += shift
+            pm = volume0 * liquid_lib.DENSITY / cfg.n_particles
+            pb = lay.particle_bodies
+            self.sim.body_mass[ids[:, None], pb] = pm[:, None]
+            inertia = 0.4 * pm * cfg.particle_radius**2
+            self.sim.body_inertia[ids[:, None], pb] = inertia[:, None, None]
+            self.sim.forward(ids)
+            gpos, gmat = self.glass_pose()
+            self.pourer.reset(
+                ids,
+                gpos[ids],
+                gmat[ids],
+                volume0=volume0,
+                discharge=np.array([d.discharge for d in draws]),
+                viscosity=np.array([d.viscosity for d in draws]),
+            )
+            hang_liquid(self.sim, lay, self.pourer, cfg)
         self.steps[ids] = 0
         self.credit[ids] = 0.0
+        self.scale_display[ids] = 0.0
         self.episode_count[ids] += 1
+
+    def episode_params(self, i: int) -> dict:
+        """What simulation ``i``'s current episode drew (for its record's ``meta``): liquid
+        mass and particle mass (kg), discharge coefficient, viscosity (m^2/s) and the
+        container's centre (m). The policy observes none of it."""
+        s = self.pourer.state
+        return {
+            "liquid_mass": float(s.volume0[i] * liquid_lib.DENSITY),
+            "particle_mass": float(s.volume0[i] * liquid_lib.DENSITY / self.config.n_particles),
+            "discharge_coefficient": float(s.discharge[i]),
+            "viscosity": float(s.viscosity[i]),
+            "container_centre": [float(v) for v in self.container_centre[i]],
+        }
 
     # -- stepping -------------------------------------------------------------------------------
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]:
@@ -118,8 +166,8 @@ class BatchEnv:
         self.steps += 1
         if diverged.any():
             self.diverged_total += int(diverged.sum())
-        if self.pourer is not None:
-            pour_liquid(self.sim, self.layout, self.pourer, *self.glass_pose())
+        pour_liquid(self.sim, self.layout, self.pourer, *self.glass_pose())
+        hang_liquid(self.sim, self.layout, self.pourer, cfg)
         m = self._measure()
         self.last = m
         terms = m.terms()
@@ -133,11 +181,9 @@ class BatchEnv:
             "episode_step": self.steps.copy(),
         }
         if self.autoreset and done.any():
-            ids = np.flatnonzero(done)
-            self._reset_ids(ids)
-            m = self._measure()
-        obs = self._obs(m)
-        return obs, terms, done, info
+            self.reset_sims(np.flatnonzero(done))
+            self._measure()
+        return self._obs(), terms, done, info
 
     @property
     def target_q(self) -> np.ndarray:
@@ -162,35 +208,47 @@ class BatchEnv:
         return self.sim.qpos[:, self.layout.particle_qpos]
 
     def normalised_torque(self) -> np.ndarray:
-        """[N, 7] actuator torques over their limits."""
+        """[N, 7] the servos' torques over their limits (on top of the gravity compensation)."""
         return self.sim.actuator_force / robot.TAU_MAX
+
+    def motor_torque(self) -> np.ndarray:
+        """[N, 7] the torques the arm's motors apply, N m: the servos' plus the gravity
+        compensation of the links, the glass and its nominal payload."""
+        return self.sim.actuator_force + self.sim.qfrc_gravcomp[:, self.layout.arm_dof]
 
     def _measure(self) -> measure_lib.Measurement:
         gpos, gmat = self.glass_pose()
         raw = scene.load_reading(
             self.sim.sensordata, self.layout.load_sensor_adr, self.layout.glass_contact_adr
         )
+        tau = self.motor_torque() if self.config.effort_gravity else self.sim.actuator_force
         m = measure_lib.measure(
             self.particle_pos(),
             gpos,
             gmat,
             raw,
-            self.normalised_torque(),
+            tau / robot.TAU_MAX,
             self.steps * self.control_dt,
             self.credit,
             self.geometry,
+            self.container_centre,
         )
         self.credit = m.credit
+        tau_f = self.config.scale_filter_s
+        alpha = 1.0 if tau_f <= 0 else 1.0 - np.exp(-self.control_dt / tau_f)
+        fresh = self.steps == 0
+        self.scale_display = np.where(
+            fresh, 0.0, self.scale_display + alpha * (m.fraction - self.scale_display)
+        )
         return m
 
-    def fill_left(self, m: measure_lib.Measurement | None = None) -> np.ndarray:
-        """[N] share of the liquid still in the glass."""
-        if self.pourer is not None:
-            return self.pourer.state.volume / self.pourer.model.volume0
-        m = m if m is not None else self.last
-        return m.counts[:, GLASS] / self.config.n_particles
+    def fill_left(self) -> np.ndarray:
+        """[N] share of this episode's liquid still in the glass (privileged: scripts and tests
+        may read it, the policy does not observe it)."""
+        s = self.pourer.state
+        return s.volume / s.volume0
 
-    def _obs(self, m: measure_lib.Measurement) -> np.ndarray:
+    def _obs(self) -> np.ndarray:
         lay = self.layout
         gpos, gmat = self.glass_pose()
         return observe(
@@ -198,13 +256,55 @@ class BatchEnv:
             self.sim.qvel[:, lay.arm_dof],
             gpos,
             gmat,
-            m,
-            self.fill_left(m),
+            self.sim.actuator_force,
+            self.scale_display,
             self.steps,
             actions.command_observation(self.command, self.config),
             self.config,
             self.geometry,
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class EpisodeDraw:
+    """What one episode draws (``TaskConfig.randomise``), and the generator it goes on with
+    (the initial joint perturbation)."""
+
+    rng: np.random.Generator
+    liquid_mass: float
+    discharge: float
+    viscosity: float
+    container_dx: float
+    container_dy: float
+
+
+def _draw_episode(rng: np.random.Generator, cfg: TaskConfig) -> EpisodeDraw:
+    if not cfg.randomise:
+        return EpisodeDraw(rng, cfg.liquid_mass, cfg.discharge_coefficient, cfg.viscosity, 0, 0)
+    u = rng.uniform(-1.0, 1.0, 3)
+    lo, hi = np.log(cfg.viscosity_range)
+    return EpisodeDraw(
+        rng,
+        liquid_mass=cfg.liquid_mass * (1.0 + cfg.liquid_mass_spread * u[0]),
+        discharge=float(rng.uniform(*cfg.discharge_range)),
+        viscosity=float(np.exp(rng.uniform(lo, hi))),
+        container_dx=cfg.container_jitter * u[1],
+        container_dy=cfg.container_jitter * u[2],
+    )
+
+
+def _sim_entropy(seed: int | np.ndarray, n: int) -> list[tuple[int, ...]]:
+    """Per-simulation seed entropy: ``(seed, i)`` for an int, ``(seed[i],)`` for an array."""
+    if np.ndim(seed) == 0:
+        if int(seed) < 0:
+            raise ValueError(f"seed must be >= 0, got {seed}")
+        return [(int(seed), i) for i in range(n)]
+    seeds = np.asarray(seed)
+    if seeds.shape != (n,) or not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any():
+        raise ValueError(
+            f"seed must be an int or {n} non-negative ints (one per simulation), got {seed!r}"
+        )
+    return [(int(v),) for v in seeds]
 
 
 def pour_liquid(
@@ -214,22 +314,11 @@ def pour_liquid(
     glass_pos: np.ndarray,
     glass_mat: np.ndarray,
 ) -> None:
-    """One control step of the ``stream`` liquid on ``sim``'s arrays: release the spheres that
-    left the glass (contacts on, placed past the lip with the stream's velocity), put the
-    rest back in their slots in the glass, moving with it, and hang the weight of the liquid
-    still in the glass on the glass.
-
-    The ghost spheres weigh nothing on the glass, so the liquid's weight is carried by the
-    glass's gravity compensation. A Panda controller is told the full liquid as payload; with
-    the liquid in the glass that exactly cancels, so a full glass is compensated for itself
-    only (the compiled model), and the liquid that has left is added to it. The arm holds a
-    full glass with zero torque and, as liquid leaves, the overcompensated lighter glass, as
-    with the particle liquid and a real arm told its full load."""
+    """One control step of the liquid on ``sim``'s arrays: release the spheres that left the
+    glass (contacts on, placed past the lip with the stream's velocity) and put the rest back
+    in their slots in the glass, moving with it."""
     q, qd = layout.particle_qpos, layout.particle_dof
     rel = pourer.step(glass_pos, glass_mat, sim.qpos[:, q])
-    b = layout.glass_body
-    gone = (pourer.model.volume0 - pourer.state.volume) * liquid_lib.DENSITY  # [N] kg poured
-    sim.body_gravcomp[:, b] = 1.0 + gone / sim.model.body_mass[b]
     if len(rel.sim):
         sim.set_contacts(
             rel.sim,
@@ -246,6 +335,34 @@ def pour_liquid(
     sim_i, part_i = np.nonzero(ghosts)
     sim.qpos[sim_i[:, None], q[part_i]] = pos[sim_i, part_i]
     sim.qvel[sim_i[:, None], qd[part_i]] = vel[sim_i, part_i]
+
+
+def hang_liquid(
+    sim: Simulator, layout: scene.Layout, pourer: liquid_lib.Pourer, config: TaskConfig
+) -> None:
+    """Put the load of the liquid still in the glass on the glass (``xfrc_applied``), since the
+    ghost spheres weigh nothing on it: its weight and inertia, ``m (g - a)``, with the first
+    sloshing mode's share ``m_1`` pushing as the sloshing surface does, ``-m_1 g s`` sideways
+    instead of ``-m_1 a`` (the equivalent pendulum's force on its hinge; ``m_1 / m = (8 / pi^3)
+    (L / h) tanh(pi h / L)``, Abramson, NASA SP-106, eq. 6.4, 0.28 for this glass half full).
+
+    The controller compensates the glass and its nominal payload (the compiled gravity
+    compensation), so the servos carry what differs: a full glass of this episode's liquid
+    against the nominal amount, then the lightening glass as liquid leaves, and the slosh. The
+    stream's recoil (about 0.03 N at the largest flow) is left out."""
+    s = pourer.state
+    m = pourer.model
+    mass = s.volume * liquid_lib.DENSITY  # [N] kg in the glass
+    h = m.depth(s.volume)
+    width = 2 * m.half
+    share = np.clip(8.0 / np.pi**3 * width / h * np.tanh(np.pi * h / width), 0.0, 1.0)
+    force = mass[:, None] * (liquid_lib.GRAVITY - s.acc)
+    if m.slosh:
+        g = float(np.linalg.norm(liquid_lib.GRAVITY))
+        m1 = (share * mass)[:, None]
+        force[:, :2] += m1 * (s.acc[:, :2] - g * s.slope)
+    sim.xfrc_applied[:, layout.glass_body, :3] = force
+    sim.xfrc_applied[:, layout.glass_body, 3:] = 0.0
 
 
 def initial_qpos(
@@ -266,9 +383,6 @@ def initial_qpos(
     gmat = kin.site_xmat[layout.glass_site].reshape(3, 3)
     qpos = model.qpos0.copy()
     qpos[layout.arm_qpos] = q
-    if config.liquid == "stream":
-        pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
-        qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
-    else:
-        qpos[layout.particle_qpos] = scene.initial_particle_positions(config, gpos, gmat)
+    pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
+    qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
     return qpos

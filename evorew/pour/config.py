@@ -21,21 +21,53 @@ class TaskConfig:
     (32 cost 1.5x and 64 cost 3x as much per step; BENCHMARKS.md, benchmarks/env_throughput.py).
     """
 
-    n_particles: int = 24
-    """Number of liquid particles (spheres on three slide joints each)."""
+    n_particles: int = 84
+    """Number of liquid particles (spheres on three slide joints each). 84 makes one particle
+    2 % of the 120 g target, so the accuracy credit is close to continuous; spheres still in the
+    glass are contact-free, so the step cost is that of the ones poured
+    (benchmarks/env_throughput.py)."""
     particle_radius: float = 0.009
     """Radius of each particle."""
     liquid_mass: float = 0.2
-    """Total mass of all particles (what the glass holds)."""
+    """Nominal mass of the liquid in the glass at the start (an episode draws its own,
+    ``liquid_mass_spread``); the target is ``target_fraction`` of this nominal mass."""
     target_fraction: float = 0.6
-    """Target pour mass as a share of ``liquid_mass`` (must be below 1)."""
+    """Target pour mass as a share of the nominal ``liquid_mass`` (must be below 1)."""
     liquid: str = "stream"
     """The liquid model, one of :data:`LIQUID_MODELS`."""
     discharge_coefficient: float = 0.15
-    """Weir discharge coefficient of the ``stream`` liquid over the glass's lip (0.6 is water
-    over a sharp lip; smaller pours more slowly at the same tilt, like a more viscous liquid).
-    0.15 gives a 2 s stream to the target at a steady 0.25 rad/s tip (water 1.5 s;
-    benchmarks/liquid_flow.py)."""
+    """Nominal weir discharge coefficient of the liquid over the glass's lip (0.6 is water over
+    a sharp lip; smaller pours more slowly at the same tilt, like a more viscous liquid). 0.15
+    gives a 2 s stream to the target at a steady 0.25 rad/s tip (water 1.5 s;
+    benchmarks/liquid_flow.py). Episodes draw theirs from ``discharge_range``."""
+    viscosity: float = 1.0e-4
+    """Nominal kinematic viscosity of the liquid, m^2/s (1e-4: a light syrup, 100 cSt; water is
+    1e-6). It sets the slosh damping (``evorew.pour.liquid``): damping ratio 0.06 here, 0.006
+    for water. Episodes draw theirs from ``viscosity_range``."""
+    slosh: bool = True
+    """The liquid's surface sloshes (its first mode, a damped oscillator driven by the glass's
+    motion; ``evorew.pour.liquid``); False: it is perpendicular to the effective gravity at
+    once."""
+    randomise: bool = True
+    """Episodes differ, as real pours do (ManiSkill2's Pour draws its liquid per episode): each
+    draws, from its own seed, the amount of liquid (``liquid_mass_spread``), its discharge
+    coefficient and viscosity (``discharge_range``, ``viscosity_range``) and the container's
+    position (``container_jitter``). None of it is in the policy's observation. False: every
+    episode has the nominal liquid and container."""
+    liquid_mass_spread: float = 0.1
+    """Relative half-range of the per-episode liquid amount (uniform, 0.1: +-10 %)."""
+    discharge_range: tuple[float, float] = (0.10, 0.22)
+    """Per-episode discharge coefficient, uniform in this range (a syrup thinner or thicker
+    than the nominal 0.15 by about half)."""
+    viscosity_range: tuple[float, float] = (5.0e-5, 2.0e-4)
+    """Per-episode kinematic viscosity, log-uniform in this range, m^2/s (50-200 cSt)."""
+    container_jitter: float = 0.02
+    """Half-range of the container's per-episode displacement in x and y, m (uniform)."""
+    scale_filter_s: float = 0.1
+    """Time constant of the scale display's first-order low-pass filter, s: a kitchen scale's
+    load-cell ADC (HX711 at 10 samples/s) shows a reading averaged over about 0.1 s; the
+    impact transients of the first drops still show. The policy observes the filtered
+    reading; the accuracy term reads the scale's force itself."""
     control_hz: float = 25.0
     """Control rate; the policy acts once per control step. 25 Hz learns the controlled pour
     where 50 Hz did not (per-step exploration noise at 50 Hz jitters the glass and the
@@ -62,14 +94,17 @@ class TaskConfig:
     """``glass_pose``: time constant of the first-order filter on the asked-for pose, s (0: none).
     It averages per-step exploration noise before the rate limiter, so that the deterministic
     policy does what the stochastic one learnt to do (BENCHMARKS.md)."""
-    pose_speed: float = 0.3
-    """``glass_pose``: the commanded centre moves at most this fast, m/s."""
-    pose_turn_rate: float = 0.6
+    pose_speed: float = 1.7
+    """``glass_pose``: the commanded centre moves at most this fast, m/s: the Panda's Cartesian
+    translation limit (Franka FCI documentation, "Limits for Panda": 1.7 m/s). The joint
+    velocity and acceleration limits (``evorew.pour.robot``) bind first."""
+    pose_turn_rate: float = 2.5
     """``glass_pose``: the commanded tilt towards the container, the yaw and the roll turn at most
-    this fast, rad/s: a careful pour (the paper's liquid starts to flow after ~2 s)."""
-    pose_untilt_rate: float = 2.0
-    """``glass_pose``: the commanded tilt turns back at most this fast, rad/s: stopping the flow
-    is quick (the Panda's wrist joints reach 2.6 rad/s)."""
+    this fast, rad/s: the Panda's Cartesian rotation limit (FCI, 2.5 rad/s). The robot, not the
+    task, sets the pace: joint 7 reaches 2.61 rad/s at 20 rad/s^2."""
+    pose_untilt_rate: float = 2.5
+    """``glass_pose``: the commanded tilt turns back at most this fast, rad/s (the same
+    Cartesian rotation limit)."""
     torque_scale: float = 0.1
     """In ``torque`` mode, an action of 1 commands this share of each joint's torque limit
     (8.7 N m on the shoulder, 1.2 N m on the wrist: plenty on top of gravity compensation; at
@@ -81,15 +116,20 @@ class TaskConfig:
     init_tilt: float = 0.0
     """Initial tilt of the glass towards the container, rad (joint 7 turned from the home pose);
     0 is upright, the paper's start."""
-    effort_reference: float = 0.1
+    effort_reference: float = 0.25
     """One unit of effort is this share of every joint's torque limit held for one second: the
     effort term is ``E = dt * mean_j (tau_j / (effort_reference * tau_max_j))^2`` per control
-    step, so an episode's effort does not depend on the control rate. 0.1 is the torque action
-    mode's full scale (8.7 N m shoulder, 1.2 N m wrist). The arm and glass are gravity
-    compensated (the liquid's weight included as it pours), so effort is what the motion and
-    the lightened glass ask of the servos: a smooth pour costs 0.04-0.09 whatever its pace
-    (0.04 at 0.3 rad/s, 0.08 at 3 rad/s; most of it is holding the lighter glass after the
-    pour), shaking the glass 1.3-2.4 (``evorew.reward``; ``benchmarks/reward_optimum.py``)."""
+    step, so an episode's effort does not depend on the control rate. ``tau`` is the torque the
+    motors apply (``effort_gravity``): holding the arm and the full glass still at the home
+    pose costs 0.30 per second, 3.0 per episode, so at the grid's largest w_e = 1 a whole
+    episode of holding costs about a third of the best accuracy credit (w_a = 10); the grid
+    spans from effort ignored (w_e = 0) to effort a real part of the return. Holding the glass
+    15 cm nearer the robot halves the holding cost, the motion's inertial torques add to it."""
+    effort_gravity: bool = True
+    """E counts the torques the arm's motors apply, its own weight, the glass's and the
+    liquid's included, as the paper's Isaac Lab Panda (gravity on, torque actions) and a real
+    Panda's joint torque sensors do. False: only the servo torques on top of the gravity
+    compensation (the controller's share)."""
     overfill_penalty: float = 2.0
     """Slope of the accuracy credit past the target (``evorew.reward.credited_fraction``): an
     overfill costs twice an underfill of the same size, since liquid poured too much cannot be
@@ -106,8 +146,8 @@ class TaskConfig:
                 raise ValueError(f"TaskConfig: {msg}")
 
         need(
-            isinstance(self.n_particles, int) and 1 <= self.n_particles <= 64,
-            f"n_particles must be an integer in [1, 64], got {self.n_particles!r}",
+            isinstance(self.n_particles, int) and 1 <= self.n_particles <= 256,
+            f"n_particles must be an integer in [1, 256], got {self.n_particles!r}",
         )
         need(
             0.004 <= self.particle_radius <= 0.015,
@@ -162,6 +202,26 @@ class TaskConfig:
         need(self.overfill_penalty >= 0, "overfill_penalty must be >= 0")
         need(0 < self.effort_reference <= 1, "effort_reference must be in (0, 1]")
         need(self.rim_band > 0, "rim_band must be > 0")
+        need(self.viscosity > 0, f"viscosity must be > 0 m^2/s, got {self.viscosity}")
+        need(
+            0 <= self.liquid_mass_spread < 0.5,
+            f"liquid_mass_spread must be in [0, 0.5), got {self.liquid_mass_spread}",
+        )
+        for name, lo, hi in (
+            ("discharge_range", 0.0, 1.0),
+            ("viscosity_range", 0.0, 1.0),
+        ):
+            v = tuple(float(x) for x in getattr(self, name))
+            object.__setattr__(self, name, v)
+            need(
+                len(v) == 2 and lo < v[0] <= v[1] <= hi,
+                f"{name} must be (low, high) with {lo} < low <= high <= {hi}, got {v}",
+            )
+        need(
+            0 <= self.container_jitter <= 0.05,
+            f"container_jitter must be in [0, 0.05] m, got {self.container_jitter}",
+        )
+        need(self.scale_filter_s >= 0, "scale_filter_s must be >= 0 (0: no filter)")
         object.__setattr__(self, "container_offset", tuple(float(v) for v in self.container_offset))
 
     @property

@@ -111,7 +111,7 @@ def rollout(
             warnings[i].append(
                 f"physics diverged at t={(k + 1) * env.control_dt:.2f} s; the simulation was reset"
             )
-            env._reset_ids(np.array([i]))
+            env.reset_sims(np.array([i]))
         gpos, gmat = env.glass_pose()
         cols["ee_pos"].append(gpos - gpos0)
         cols["glass_mat"].append(gmat)
@@ -158,8 +158,12 @@ def rollout(
         rpy = continuous_rpy(rpy_from_mat(rel))
         moving = (arr["classes"][i, -1] != GLASS) & (speed[i] > SETTLED_SPEED)
         still = bool(glass_counts[i, -window] > glass_counts[i, -1]) or bool(moving.any())
+        drawn = env.episode_params(i)
+        container = {**meta_base["container"], "center": drawn.pop("container_centre")}
         meta = {
             **meta_base,
+            **drawn,
+            "container": container,
             "episode": i,
             "source": sources[i],
             "ee_init_pos": [float(v) for v in gpos0[i]],

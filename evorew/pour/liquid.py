@@ -6,10 +6,30 @@ particle out to the target in the container, whatever the tilt rate; BENCHMARKS.
 liquid is metered by the head over the lip, a fraction of a particle's size. This module
 models the liquid *in the glass* as a volume and lets the particles take over once they leave:
 
-* **Free surface.** The glass holds a volume ``V`` whose surface is flat and perpendicular to
-  the effective gravity ``g - a`` (``a``: the glass's acceleration, so shaking sloshes the
-  stream). Its level ``c`` along the up direction ``n`` (glass frame) solves
-  ``vol{x in glass : n . x <= c} = V`` (closed form for a box cut by a plane; bisection in c).
+* **Free surface, sloshing.** The glass holds a volume ``V`` whose surface is a plane. Its
+  normal is not the effective gravity's at once: the surface's slope ``s`` (world horizontal,
+  the tangent of its tilt from level) is the first sloshing mode of the liquid, a damped
+  oscillator driven by the horizontal acceleration ``a_h`` of the liquid's surface centre
+  (which includes the tilting glass's rotation about the wrist):
+
+      s'' + 2 zeta omega s' + omega^2 s = omega^2 a_h / g,
+
+  the equivalent-pendulum model of lateral sloshing (H. N. Abramson (ed.), *The Dynamic
+  Behavior of Liquids in Moving Containers*, NASA SP-106, 1966, ch. 6; F. T. Dodge, *The New
+  "Dynamic Behavior of Liquids in Moving Containers"*, SwRI, 2000, ch. 3; the same pendulum is
+  the plant of slosh-free robot transport, e.g. L. Moriello et al., "Manipulating liquids with
+  robots: a sloshing-free solution", Control Eng. Practice 78, 2018). Held still, ``s`` settles
+  at ``a_h / g``: the quasi-static surface perpendicular to ``g - a``. The natural frequency is
+  the rectangular tank's first mode, ``omega^2 = (g pi / L) tanh(pi h / L)`` (``L`` the glass's
+  inner width, ``h`` the liquid's depth: 3.6 Hz half full), and the damping ratio that of a
+  viscous liquid in a smooth tank, ``zeta = delta / (2 pi)`` with the logarithmic decrement
+  ``delta = 4.98 nu^(1/2) R^(-3/4) g^(-1/4)`` (Stephens, Leonard and Perry, NASA TN D-1367,
+  1962; SP-106 eq. 4.7; ``R`` the tank's half width, ``nu`` the kinematic viscosity): 0.006 for
+  water, 0.06 for a 100 cSt syrup. The oscillator is advanced exactly over each control step
+  (zero-order hold on the forcing), so it is stable at 25 Hz. The surface's level ``c`` along its
+  normal ``n`` (glass frame) solves ``vol{x in glass : n . x <= c} = V`` (closed form for a box
+  cut by a plane; safeguarded Newton in c). So a fast tilt, a jerk or an abrupt stop surges
+  liquid over the lip.
 * **Outflow over the lip** (sharp-crested weir): where the surface stands a head ``h`` above the
   rim, liquid leaves at ``q = (2/3) Cd sqrt(2 g) h^(3/2)`` per metre of rim; the rate ``Q`` is its
   integral over the rim, capped by the orifice flow of the whole mouth ``Cd A sqrt(2 g h_max)``.
@@ -44,9 +64,12 @@ SPAWN_GAP = 0.001
 #: Most stream particles released per simulation and control step (they are placed at separate
 #: points along the lip; a backlog waits for the next step).
 MAX_SPAWN = 3
-#: Time constant of the low-pass filter on the glass acceleration (finite differences of the
-#: glass position are noisy at the control rate), s.
+#: Time constant of the low-pass filter on the glass acceleration that sets the effective
+#: gravity's magnitude in the weir law (finite differences of the glass position are noisy at
+#: the control rate), s. The surface's direction follows the slosh oscillator instead.
 ACCEL_FILTER = 0.05
+#: Kinematic viscosity of water, m^2/s (the 4.98 nu^0.5 decrement's reference liquid).
+WATER_VISCOSITY = 1.0e-6
 #: The effective gravity never drops below this share of g (a glass in free fall would
 #: otherwise give an undefined surface).
 MIN_GRAVITY_SHARE = 0.2
@@ -64,9 +87,13 @@ class LiquidModel:
         origin the centre, mouth at z = +half_height).
       wall: glass wall thickness.
       radius, n_particles: the spheres.
-      volume0: the liquid's volume at the start.
-      discharge: weir discharge coefficient ``Cd`` (0.6 for water over a sharp lip; smaller is a
-        more viscous liquid).
+      volume0: the nominal liquid volume at the start (an episode draws its own,
+        :class:`LiquidState.volume0`).
+      discharge: nominal weir discharge coefficient ``Cd`` (0.6 for water over a sharp lip;
+        smaller is a more viscous liquid).
+      viscosity: nominal kinematic viscosity, m^2/s (sets the slosh damping).
+      slosh: whether the free surface sloshes (False: it is perpendicular to the effective
+        gravity at once, the quasi-static surface).
     """
 
     half: float
@@ -76,6 +103,8 @@ class LiquidModel:
     n_particles: int
     volume0: float
     discharge: float
+    viscosity: float = 1.0e-4
+    slosh: bool = True
 
     @classmethod
     def from_config(cls, config) -> LiquidModel:
@@ -88,6 +117,8 @@ class LiquidModel:
             n_particles=config.n_particles,
             volume0=config.liquid_mass / DENSITY,
             discharge=config.discharge_coefficient,
+            viscosity=config.viscosity,
+            slosh=config.slosh,
         )
 
     def __post_init__(self) -> None:
@@ -106,6 +137,7 @@ class LiquidModel:
 
     @property
     def particle_volume(self) -> float:
+        """Volume of one particle of the nominal liquid."""
         return self.volume0 / self.n_particles
 
     def rim(self) -> tuple[np.ndarray, float]:
@@ -131,6 +163,27 @@ class LiquidModel:
         z = -h + r + np.arange(layers) * spacing
         gx, gy, gz = np.meshgrid(xy, xy, z, indexing="ij")
         return np.stack([gx.ravel(), gy.ravel(), gz.ravel()], -1)
+
+    def depth(self, volume: np.ndarray) -> np.ndarray:
+        """[N] depth of the liquid in the upright glass, m (at least 1 mm)."""
+        return np.clip(np.asarray(volume) / (2 * self.half) ** 2, 1e-3, 2 * self.half_height)
+
+    # -- sloshing -------------------------------------------------------------------------------
+    def slosh_omega(self, volume: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """[N] natural frequency of the first sloshing mode, rad/s:
+        ``omega^2 = (g pi / L) tanh(pi h / L)`` (rectangular tank of width ``L``, depth ``h``;
+        Abramson, NASA SP-106, eq. 2.18). 22.6 rad/s (3.6 Hz) for 200 mL in this glass."""
+        width = 2 * self.half
+        k = np.pi / width
+        return np.sqrt(g * k * np.tanh(k * self.depth(volume)))
+
+    def slosh_zeta(self, viscosity: np.ndarray) -> np.ndarray:
+        """[N] damping ratio of the first mode for kinematic viscosities [N] (m^2/s):
+        ``delta / (2 pi)`` with ``delta = 4.98 nu^(1/2) R^(-3/4) g^(-1/4)`` (Stephens, Leonard and
+        Perry 1962, NASA SP-106 eq. 4.7, smooth walls, deep liquid; ``R`` the half width)."""
+        g = float(np.linalg.norm(GRAVITY))
+        delta = 4.98 * np.sqrt(np.asarray(viscosity)) * self.half**-0.75 * g**-0.25
+        return np.minimum(delta / (2 * np.pi), 0.99)
 
     # -- the free surface -----------------------------------------------------------------------
     def volume_below(
@@ -170,19 +223,41 @@ class LiquidModel:
         return c
 
     def outflow(
-        self, up: np.ndarray, g: np.ndarray, volume: np.ndarray
+        self,
+        up: np.ndarray,
+        g: np.ndarray,
+        volume: np.ndarray,
+        discharge: np.ndarray | float | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Outflow rate [N] (m^3/s) and the head over every rim sample [N, R] (m, >= 0).
 
-        ``up``: [N, 3] glass-frame up direction; ``g``: [N] effective gravity, m/s^2.
+        ``up``: [N, 3] glass-frame normal of the surface; ``g``: [N] effective gravity, m/s^2;
+        ``discharge``: [N] coefficients (default: the model's).
         """
+        cd = self.discharge if discharge is None else np.asarray(discharge)
         rim, ds = self.rim()
         level = self.level(up, volume)
         head = np.maximum(level[:, None] - up @ rim.T, 0.0)
-        weir = (2.0 / 3.0) * self.discharge * np.sqrt(2.0 * g) * (head**1.5).sum(-1) * ds
-        orifice = self.discharge * (2 * self.half) ** 2 * np.sqrt(2.0 * g * head.max(-1))
+        weir = (2.0 / 3.0) * cd * np.sqrt(2.0 * g) * (head**1.5).sum(-1) * ds
+        orifice = cd * (2 * self.half) ** 2 * np.sqrt(2.0 * g * head.max(-1))
         rate = np.where(volume > 0, np.minimum(weir, orifice), 0.0)
         return rate, head
+
+
+def oscillator_step(
+    y: np.ndarray, v: np.ndarray, omega: np.ndarray, zeta: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Exact step ``dt`` of ``y'' + 2 zeta omega y' + omega^2 y = 0`` (underdamped, zeta < 1).
+
+    ``y``, ``v``: [N, K] displacement and rate; ``omega``, ``zeta``: [N]. Returns the new
+    ``(y, v)``; exact for any ``omega dt`` (the state-transition matrix in closed form)."""
+    w, z = np.asarray(omega)[:, None], np.asarray(zeta)[:, None]
+    wd = w * np.sqrt(1.0 - z**2)
+    e = np.exp(-z * w * dt)
+    c, s = np.cos(wd * dt), np.sin(wd * dt)
+    y1 = e * ((c + z * w / wd * s) * y + s / wd * v)
+    v1 = e * (-(w**2) / wd * s * y + (c - z * w / wd * s) * v)
+    return y1, v1
 
 
 @dataclasses.dataclass
@@ -191,23 +266,55 @@ class LiquidState:
 
     Attributes:
       volume: [N] liquid still in the glass, m^3.
+      volume0, discharge, viscosity: [N] this episode's liquid: its volume at the start (m^3),
+        weir discharge coefficient and kinematic viscosity (m^2/s).
       active: [N, P] bool, spheres that have left the glass (physical bodies).
       prev_pos, vel, acc: [N, 3] the glass centre's last position, velocity and filtered
         acceleration (finite differences at the control rate).
+      surf_pos, surf_vel: [N, 3] the liquid surface centre's last position and velocity (the
+        point whose acceleration drives the slosh).
+      slope, slope_rate: [N, 2] the sloshing surface's world-horizontal slope (dz/dx, dz/dy
+        of its normal's tilt, as ``n ~ (slope, 1)``) and its rate, 1/s.
       rate: [N] the last outflow rate, m^3/s.
     """
 
     volume: np.ndarray
+    volume0: np.ndarray
+    discharge: np.ndarray
+    viscosity: np.ndarray
     active: np.ndarray
     prev_pos: np.ndarray
     vel: np.ndarray
     acc: np.ndarray
+    surf_pos: np.ndarray
+    surf_vel: np.ndarray
+    slope: np.ndarray
+    slope_rate: np.ndarray
     rate: np.ndarray
 
     @classmethod
     def empty(cls, n: int, p: int) -> LiquidState:
-        z3 = np.zeros((n, 3))
-        return cls(np.zeros(n), np.zeros((n, p), bool), z3, z3.copy(), z3.copy(), np.zeros(n))
+        z = lambda *shape: np.zeros((n, *shape))  # noqa: E731
+        return cls(
+            z(),
+            z(),
+            z(),
+            z(),
+            np.zeros((n, p), bool),
+            z(3),
+            z(3),
+            z(3),
+            z(3),
+            z(3),
+            z(2),
+            z(2),
+            z(),
+        )
+
+    @property
+    def particle_volume(self) -> np.ndarray:
+        """[N] volume of one particle of each simulation's liquid."""
+        return self.volume0 / self.active.shape[1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -234,15 +341,41 @@ class Pourer:
         self._rim, _ = model.rim()
         self._slots = model.slots()
 
-    def reset(self, ids: np.ndarray, glass_pos: np.ndarray) -> None:
-        """Full glasses for simulations ``ids`` whose glass centres are at ``glass_pos`` [K, 3]."""
-        s = self.state
-        s.volume[ids] = self.model.volume0
+    def reset(
+        self,
+        ids: np.ndarray,
+        glass_pos: np.ndarray,
+        glass_mat: np.ndarray | None = None,
+        volume0: np.ndarray | None = None,
+        discharge: np.ndarray | None = None,
+        viscosity: np.ndarray | None = None,
+    ) -> None:
+        """Full glasses for simulations ``ids`` whose glass centres are at ``glass_pos`` [K, 3]
+        (orientation ``glass_mat`` [K, 3, 3], default upright), with this episode's liquid:
+        ``volume0``, ``discharge``, ``viscosity`` [K] (default: the model's nominal liquid)."""
+        m, s, k = self.model, self.state, len(ids)
+        nominal = lambda v, x: np.full(k, x) if v is None else np.asarray(v, float)  # noqa: E731
+        s.volume0[ids] = nominal(volume0, m.volume0)
+        s.discharge[ids] = nominal(discharge, m.discharge)
+        s.viscosity[ids] = nominal(viscosity, m.viscosity)
+        s.volume[ids] = s.volume0[ids]
         s.active[ids] = False
         s.prev_pos[ids] = glass_pos
         s.vel[ids] = 0.0
         s.acc[ids] = 0.0
+        mat = np.tile(np.eye(3), (k, 1, 1)) if glass_mat is None else glass_mat
+        s.surf_pos[ids] = self._surface_point(glass_pos, mat, s.volume[ids])
+        s.surf_vel[ids] = 0.0
+        s.slope[ids] = 0.0
+        s.slope_rate[ids] = 0.0
         s.rate[ids] = 0.0
+
+    def _surface_point(self, glass_pos, glass_mat, volume) -> np.ndarray:
+        """[N, 3] world position of the liquid surface's centre (upright-equivalent depth along
+        the glass axis): the equivalent pendulum's hinge, whose acceleration drives the slosh."""
+        m = self.model
+        along = m.depth(volume) - m.half_height
+        return glass_pos + glass_mat[:, :, 2] * along[:, None]
 
     def ghost_positions(self, glass_pos: np.ndarray, glass_mat: np.ndarray) -> np.ndarray:
         """[N, P, 3] world positions for every sphere as if it were in the glass: the inactive
@@ -255,6 +388,15 @@ class Pourer:
         slot = np.take_along_axis(order, rank, axis=1)  # [N, P]
         local = self._slots[slot]  # [N, P, 3]
         return glass_pos[:, None, :] + np.einsum("nij,npj->npi", glass_mat, local)
+
+    def surface_normal(self, g_eff: np.ndarray) -> np.ndarray:
+        """[N, 3] world unit normal of the free surface: the sloshing slope, or (no slosh) the
+        normal of the effective gravity ``g_eff`` [N, 3]."""
+        if not self.model.slosh:
+            return -g_eff / np.linalg.norm(g_eff, axis=-1, keepdims=True)
+        s = self.state.slope
+        n = np.concatenate([s, np.ones((len(s), 1))], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
     def step(
         self, glass_pos: np.ndarray, glass_mat: np.ndarray, particle_pos: np.ndarray
@@ -277,24 +419,43 @@ class Pourer:
         floor = MIN_GRAVITY_SHARE * np.linalg.norm(GRAVITY)
         g_eff = np.where((g_mag < floor)[:, None], GRAVITY, g_eff)
         g_mag = np.maximum(g_mag, floor)
-        up_world = -g_eff / g_mag[:, None]
+        self._slosh(glass_pos, glass_mat, g_mag)
+        up_world = self.surface_normal(g_eff)
         up = np.einsum("nji,nj->ni", glass_mat, up_world)
-        rate, head = m.outflow(up, g_mag, s.volume)
+        rate, head = m.outflow(up, g_mag, s.volume, s.discharge)
         s.rate = rate
         s.volume = np.maximum(s.volume - rate * dt, 0.0)
-        poured = m.volume0 - s.volume
-        due = np.clip(np.floor(poured / m.particle_volume + 0.5).astype(int), 0, m.n_particles)
-        owed = due - s.active.sum(-1)
+        poured = s.volume0 - s.volume
+        due = np.floor(poured / s.particle_volume + 0.5).astype(int)
+        owed = np.clip(due, 0, m.n_particles) - s.active.sum(-1)
+        # the stream leaves along the gravity's up (the slosh tilts the surface, not the fall)
+        fall_up = -g_eff / g_mag[:, None]
         return self._release(
             np.flatnonzero(owed > 0),
             owed,
             head,
             glass_pos,
             glass_mat,
-            up_world,
+            fall_up,
             g_mag,
             particle_pos,
         )
+
+    def _slosh(self, glass_pos, glass_mat, g_mag) -> None:
+        """Advance the first sloshing mode by one control step (module docstring)."""
+        m, s, dt = self.model, self.state, self.dt
+        point = self._surface_point(glass_pos, glass_mat, s.volume)
+        v = (point - s.surf_pos) / dt
+        a_h = (v - s.surf_vel)[:, :2] / dt
+        s.surf_pos, s.surf_vel = point, v
+        if not m.slosh:
+            return
+        eq = a_h / g_mag[:, None]
+        omega = m.slosh_omega(s.volume, g_mag)
+        y, s.slope_rate = oscillator_step(
+            s.slope - eq, s.slope_rate, omega, m.slosh_zeta(s.viscosity), dt
+        )
+        s.slope = y + eq
 
     def _release(self, sims, owed, head, glass_pos, glass_mat, up_world, g_mag, particle_pos):
         m, s = self.model, self.state

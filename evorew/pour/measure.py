@@ -94,13 +94,19 @@ class Measurement:
 
 
 def classify(
-    particle_pos: np.ndarray, glass_pos: np.ndarray, glass_mat: np.ndarray, geom: Geometry
+    particle_pos: np.ndarray,
+    glass_pos: np.ndarray,
+    glass_mat: np.ndarray,
+    geom: Geometry,
+    container_centre: np.ndarray | None = None,
 ) -> np.ndarray:
     """Outcome class of every particle.
 
     Args:
       particle_pos: [N, P, 3] world positions.
       glass_pos: [N, 3] glass centre; glass_mat: [N, 3, 3] glass orientation (columns = axes).
+      container_centre: [N, 3] each simulation's container inner floor centre (default: the
+        geometry's nominal one).
     Returns:
       [N, P] int8 in (GLASS, CONTAINER, RIM, SPILLED).
     """
@@ -111,7 +117,8 @@ def classify(
         & (np.abs(local[..., 1]) <= geom.glass_inner_half + GLASS_MARGIN_RADII * r)
         & (np.abs(local[..., 2]) <= geom.glass_inner_half_height + GLASS_MARGIN_RADII * r)
     )
-    rel = particle_pos - geom.container_centre
+    centre = geom.container_centre if container_centre is None else container_centre[:, None, :]
+    rel = particle_pos - centre
     cheb = np.maximum(np.abs(rel[..., 0]), np.abs(rel[..., 1]))
     top = geom.container_wall_height
     in_container = (
@@ -134,27 +141,30 @@ def measure(
     glass_pos: np.ndarray,
     glass_mat: np.ndarray,
     scale_raw: np.ndarray,
-    ctrl_torque: np.ndarray,
+    torque: np.ndarray,
     time: np.ndarray,
     prev_credit: np.ndarray,
     geom: Geometry,
+    container_centre: np.ndarray | None = None,
 ) -> Measurement:
     """Measure a batch of simulations after a control step.
 
     Args:
       particle_pos: [N, P, 3]; glass_pos: [N, 3]; glass_mat: [N, 3, 3] (see :func:`classify`).
       scale_raw: [N] raw scale z-force, N (the tare is removed here).
-      ctrl_torque: [N, 7] actuator torques over their limits (tau / tau_max), in [-1, 1].
+      torque: [N, 7] the joint torques the effort counts, over their limits (tau / tau_max):
+        the motors' torques (``TaskConfig.effort_gravity``) or the servos' alone.
       time: [N] seconds since the episode start.
       prev_credit: [N] the credit returned for the previous step (0 at an episode start).
+      container_centre: [N, 3] each simulation's container (default: the nominal one).
     """
     force = np.asarray(scale_raw, dtype=np.float64) - geom.tare
     mass = force / GRAVITY
     fraction = mass / geom.target_mass
     credit = reward_lib.credited_fraction(fraction, geom.overfill_penalty)
-    classes = classify(particle_pos, glass_pos, glass_mat, geom)
+    classes = classify(particle_pos, glass_pos, glass_mat, geom, container_centre)
     counts = np.stack([(classes == k).sum(-1) for k in range(len(OUTCOMES))], axis=-1)
-    effort = geom.effort_scale * np.mean(np.square(ctrl_torque), axis=-1)
+    effort = geom.effort_scale * np.mean(np.square(torque), axis=-1)
     return Measurement(
         time=np.asarray(time, dtype=np.float64),
         scale_force=force,

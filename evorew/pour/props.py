@@ -27,7 +27,7 @@ SCALE_HALF = (0.1, 0.1, 0.012)
 #: and the world; the container and the scale touch liquid and the glass; the arm touches only the
 #: world (table, floor). The scale subtracts the glass's own contact force on the container (a
 #: contact sensor), so pressing the glass on the container cannot fake accuracy.
-LIQUID_CONTYPE, LIQUID_CONAFFINITY = 1, 1
+LIQUID_CONTYPE, LIQUID_CONAFFINITY = 1, 0
 GLASS_CONTYPE, GLASS_CONAFFINITY = 4, 1
 CONTAINER_CONTYPE, CONTAINER_CONAFFINITY = 8, 5
 WORLD_CONTYPE, WORLD_CONAFFINITY = 8, 7

@@ -33,6 +33,9 @@ Q_MIN = np.array([-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
 Q_MAX = np.array([2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973])
 Q_MID, Q_HALF = (Q_MAX + Q_MIN) / 2, (Q_MAX - Q_MIN) / 2
 QD_MAX = np.array([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61])
+#: Joint acceleration limits, rad/s^2 (franka_description, robots/panda/joint_limits.yaml; the
+#: FCI "Limits for Panda" table gives the same values).
+QDD_MAX = np.array([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0])
 TAU_MAX = np.array([87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0])
 LINK_MASS = np.array([4.97, 0.65, 3.23, 3.59, 1.23, 1.67, 0.74])
 #: Joint damping (N m s / rad) and reflected rotor inertia (kg m^2): the real arm's joint

@@ -23,9 +23,10 @@ BACKENDS = ("batch", "loop")
 #: Collision bits that can differ between simulations (the stream liquid switches a sphere's
 #: contacts on when it leaves the glass).
 COLLISION_FIELDS = ("geom_contype", "geom_conaffinity", "body_contype", "body_conaffinity")
-#: Model fields each simulation holds its own copy of: the collision bits, and the bodies'
-#: gravity compensation (the glass's follows the liquid still in it).
-PER_SIM_FIELDS = (*COLLISION_FIELDS, "body_gravcomp")
+#: Model fields each simulation holds its own copy of: the collision bits, the bodies' gravity
+#: compensation (the controller's payload), and the bodies' masses, inertias and positions
+#: (each episode draws its liquid's particle mass and the container's place).
+PER_SIM_FIELDS = (*COLLISION_FIELDS, "body_gravcomp", "body_mass", "body_inertia", "body_pos")
 #: Warnings that mean a simulation diverged (MuJoCo resets such a simulation itself).
 _DIVERGENCE_WARNINGS = [
     int(mujoco.mjtWarning.mjWARN_BADQACC),
@@ -69,6 +70,8 @@ class Simulator:
             self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
             self.sensordata = b.bind("sensordata")
             self.actuator_force, self.xpos = b.bind("actuator_force"), b.bind("xpos")
+            self.qfrc_gravcomp = b.bind("qfrc_gravcomp")
+            self.xfrc_applied = b.bind("xfrc_applied")
             for name in PER_SIM_FIELDS:
                 setattr(self, name, b.expand(name))
             self._warn = b.warning
@@ -77,7 +80,7 @@ class Simulator:
             self._models = [copy.copy(model) for _ in range(n)]
             self._datas = [mujoco.MjData(m) for m in self._models]
             for name in PER_SIM_FIELDS:
-                setattr(self, name, np.tile(getattr(model, name), (n, 1)))
+                setattr(self, name, np.repeat(getattr(model, name)[None], n, axis=0))
             self.qpos = np.zeros((n, model.nq))
             self.qvel = np.zeros((n, model.nv))
             self.ctrl = np.zeros((n, model.nu))
@@ -86,6 +89,8 @@ class Simulator:
             self.sensordata = np.zeros((n, model.nsensordata))
             self.actuator_force = np.zeros((n, model.nu))
             self.xpos = np.zeros((n, model.nbody, 3))
+            self.qfrc_gravcomp = np.zeros((n, model.nv))
+            self.xfrc_applied = np.zeros((n, model.nbody, 6))
 
     def _warnings(self) -> np.ndarray:
         """[N] total count of divergence warnings so far."""
@@ -125,6 +130,7 @@ class Simulator:
 
     def _push(self, i: int, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.qpos[i], self.qvel[i], self.ctrl[i]
+        d.xfrc_applied[:] = self.xfrc_applied[i]
         for name in PER_SIM_FIELDS:
             getattr(m, name)[:] = getattr(self, name)[i]
 
@@ -133,6 +139,7 @@ class Simulator:
         self.site_xpos[i], self.site_xmat[i] = d.site_xpos, d.site_xmat
         self.sensordata[i], self.actuator_force[i] = d.sensordata, d.actuator_force
         self.xpos[i] = d.xpos
+        self.qfrc_gravcomp[i] = d.qfrc_gravcomp
 
     def reset(self, ids: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray) -> None:
         """Reset simulations ``ids`` to rest at ``qpos`` [len(ids), nq] with controls ``ctrl``,
@@ -144,6 +151,7 @@ class Simulator:
             getattr(self, name)[ids] = getattr(self.model, name)
         if self.backend == "batch":
             self._batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
+            self.xfrc_applied[ids] = 0.0
             self.qpos[ids] = qpos
             self.qvel[ids] = 0.0
             self.ctrl[ids] = ctrl
@@ -152,6 +160,7 @@ class Simulator:
             for k, i in enumerate(ids):
                 m, d = self._models[i], self._datas[i]
                 mujoco.mj_resetData(m, d)
+                self.xfrc_applied[i] = 0.0
                 d.qpos[:] = qpos[k]
                 d.ctrl[:] = ctrl[k]
                 for name in PER_SIM_FIELDS:

@@ -77,9 +77,9 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
     },
     "no_policy": {"wander": (0.02, 0.06), "wander_hz": (0.2, 0.6), "tilt": (0.0, 0.35)},
 }
-#: Pours tilt back once the liquid that has left the glass (the ``fill_left`` observation a
-#: policy sees too) is the script's ``stop`` share of the target; the stream still leaving
-#: while the glass turns back makes up the rest.
+#: Pours tilt back once the scale's display (the filtered reading a policy observes, in
+#: target masses) reaches the script's ``stop``; the stream in the air and still leaving while
+#: the glass turns back makes up the rest. Scripts read nothing a policy cannot observe.
 #: Seconds to move the glass to its pouring offset before tilting.
 APPROACH = 0.6
 #: Tilt-back speed once the target is reached, rad/s (just inside the wrist's 2.61 rad/s limit).
@@ -114,8 +114,8 @@ def _pose(
     mat0: np.ndarray,
     axis: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Desired glass pose of script ``s`` at time ``t`` given the liquid poured out so far (in
-    units of the target); ``axis`` is the tipping axis (the flange axis at the start)."""
+    """Desired glass pose of script ``s`` at time ``t`` given the scale's display (in units of
+    the target); ``axis`` is the tipping axis (the flange axis at the start)."""
     p, b = s.p, s.behaviour
 
     def _tilt(angle: float) -> np.ndarray:
@@ -173,7 +173,7 @@ def script_controller(behaviours: list[str], params: list[dict]):
             state.update(pose0=env.glass_pose(), axis=home_frame()[2])
         (pos0, mat0), axis = state["pose0"], state["axis"]
         t = float(env.steps[0] + 1) * env.control_dt
-        poured = (1.0 - env.fill_left()) / env.config.target_fraction
+        poured = env.scale_display
         poses = [
             _pose(s, t, float(poured[i]), env.control_dt, pos0[i], mat0[i], axis)
             for i, s in enumerate(scripts)
