@@ -1,13 +1,13 @@
-"""Throughput of the batched pouring environment, side by side for liquids and backends.
+"""Throughput of the batched pouring environment, side by side for particle counts and backends.
 
 Every simulation runs a full default episode of a noisy pour (glass-pose actions: tilt to
 ~1.7 rad for 3 s, then back, plus action noise), so the stream's released particles are in
-contact for most of it. Prints, per liquid model and backend: control steps/s, simulated
+contact for most of it. Prints, per particle count and backend: control steps/s, simulated
 seconds per CPU second, and the share of the step that is not MuJoCo (the env's Python: the
 liquid model, IK, measurement, observation), from the same episode's raw ``mj_step`` time.
 Rates use process CPU time, which other processes disturb less than wall time.
 
-    python benchmarks/env_throughput.py [--envs 32] [--liquids stream particles]
+    python benchmarks/env_throughput.py [--envs 32] [--particles 24 48]
 """
 
 from __future__ import annotations
@@ -37,12 +37,14 @@ def pour_actions(cfg: TaskConfig, n: int, seed: int = 0) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, default=32)
-    ap.add_argument("--liquids", nargs="+", default=["stream", "particles"])
+    ap.add_argument(
+        "--particles", type=int, nargs="+", default=[TaskConfig().n_particles], help="counts"
+    )
     args = ap.parse_args()
     print(f"{args.envs} envs, one {TaskConfig().episode_seconds:.0f} s episode each, noisy pour")
-    print("liquid    | backend | ctrl steps/s | sim s / CPU s | not MuJoCo")
-    for liquid in args.liquids:
-        cfg = dataclasses.replace(TaskConfig(), liquid=liquid)
+    print("particles | backend | ctrl steps/s | sim s / CPU s | not MuJoCo")
+    for n_particles in args.particles:
+        cfg = dataclasses.replace(TaskConfig(), n_particles=n_particles)
         acts = pour_actions(cfg, args.envs)
         for backend in ("batch", "loop"):
             env = BatchEnv(args.envs, seed=0, config=cfg, backend=backend, autoreset=False)
@@ -62,7 +64,7 @@ def main() -> None:
             cpu = time.process_time() - c0
             n = args.envs * cfg.episode_steps
             print(
-                f"{liquid:9s} | {backend:7s} | {n / cpu:12.0f} | "
+                f"{n_particles:9d} | {backend:7s} | {n / cpu:12.0f} | "
                 f"{n * cfg.control_dt / cpu:13.1f} | {1 - mj[0] / cpu:10.0%}",
                 flush=True,
             )

@@ -1,9 +1,9 @@
 """How the liquid pours: stream duration at a steady tip, flow rate against tilt, stop time, cost.
 
 Scripted joint-7 tips from upright (joint servos, ``action_mode="joint_delta"``), side by side for
-each liquid model. Times come from particle counts: "first out" is the first step with a particle
-outside the glass, "target in" the first step with the target's worth of particles inside the
-container (``evorew.pour.episode.target_count``).
+settings of the liquid (``evorew.pour.liquid``). Times come from particle counts: "first out" is
+the first step with a particle outside the glass, "target in" the first step with the target's
+worth of particles inside the container (``evorew.pour.episode.target_count``).
 
 * ``tip``: joint 7 turns at ``--omega`` rad/s until the target is in; reports first out, target
   in, the stream (target in - first out) and the final amount (the tip then holds).
@@ -13,7 +13,7 @@ container (``evorew.pour.episode.target_count``).
   the time from the tip-back to the last particle leaving the glass.
 * ``cost``: CPU seconds per simulated second of the ``tip`` episodes.
 
-    python benchmarks/liquid_flow.py [--omega 0.25] [--models stream,particles]
+    python benchmarks/liquid_flow.py [--omega 0.25] [--models stream,stream-water]
 """
 
 from __future__ import annotations
@@ -28,14 +28,13 @@ from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER, GLASS, target_count
 
-#: Named liquid models: TaskConfig overrides.
+#: Named liquid settings: TaskConfig overrides.
 MODELS = {
     "stream": {},
     "stream-water": {"discharge_coefficient": 0.6},
     "stream-cd0.15": {"discharge_coefficient": 0.15},
     "stream-cd0.08": {"discharge_coefficient": 0.08},
-    "particles": {"liquid": "particles"},
-    "particles-40x7.5mm": {"liquid": "particles", "n_particles": 40, "particle_radius": 0.0075},
+    "stream-40x7.5mm": {"n_particles": 40, "particle_radius": 0.0075},
 }
 
 

@@ -51,6 +51,9 @@ def from_dict(cls: type[T], d: Mapping[str, Any], _where: str = "") -> T:
     """Build config class ``cls`` from a nested dict; missing keys keep their defaults (for a
     nested section, the defaults of the field's default instance).
 
+    A key the class retired (its ``RETIRED_KEYS``: key -> (value that meant today's behaviour,
+    reason)) is dropped if it holds that value, and refused with the reason otherwise.
+
     Raises :class:`ConfigError` for unknown keys (listing the valid ones, with a did-you-mean)
     and for values of the wrong type; errors raised by the class's own validation are re-raised
     as :class:`ConfigError` naming the section.
@@ -61,9 +64,15 @@ def from_dict(cls: type[T], d: Mapping[str, Any], _where: str = "") -> T:
         raise ConfigError(f"section {_where or cls.__name__!r} must be a table, got {d!r}")
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     hints = typing.get_type_hints(cls)
+    retired: Mapping[str, tuple[Any, str]] = getattr(cls, "RETIRED_KEYS", {})
     kwargs: dict[str, Any] = {}
     for key, value in d.items():
         where = f"{_where}{key}"
+        if key not in fields and key in retired:
+            kept, reason = retired[key]
+            if value == kept:
+                continue  # an old record of today's behaviour
+            raise ConfigError(f"config key {where!r} = {value!r} is no longer valid: {reason}")
         if key not in fields:
             raise ConfigError(_unknown_key(where, key, fields, cls))
         default = fields[key].default

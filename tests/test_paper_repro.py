@@ -50,9 +50,9 @@ def test_profiles_are_the_papers_experiment_at_three_scales():
     assert paper.baseline == SearchConfig().baseline
     budgets = [cfg[p].ppo.total_env_steps for p in ("smoke", "quick", "paper")]
     assert budgets == sorted(budgets) and len(set(budgets)) == 3
-    for p in cfg:  # every profile runs the default task: upright start, the stream liquid
+    for p in cfg:  # every profile runs the default task: upright start
         assert cfg[p].task == TaskConfig()
-        assert cfg[p].task.init_tilt == 0.0 and cfg[p].task.liquid == "stream"
+        assert cfg[p].task.init_tilt == 0.0
 
 
 def test_bad_profile_and_bad_key_are_clear_errors(tmp_path, capsys):

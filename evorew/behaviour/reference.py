@@ -48,7 +48,6 @@ TASK_KEYS = (
     "particle_radius",
     "liquid_mass",
     "target_fraction",
-    "liquid",
     "discharge_coefficient",
     "control_hz",
     "physics_dt",

@@ -1,7 +1,7 @@
-"""The pouring task: a Franka Panda pours particle liquid onto a force-sensing scale.
+"""The pouring task: a Franka Panda pours a liquid onto a force-sensing scale.
 
 * :mod:`evorew.pour.batch` -- ``BatchEnv``, N simulations with plain arrays (training);
-* :mod:`evorew.pour.task` -- ``load()``, a dm_env environment (composer task);
+* :mod:`evorew.pour.task` -- ``load()``, a dm_env environment (one simulation of ``BatchEnv``);
 * :mod:`evorew.pour.gym_env` -- ``PourEnv``, Gymnasium id ``evorew/Pour-v0``;
 * :mod:`evorew.pour.measure` -- the one measurement function (accuracy, effort, outcomes);
 * :mod:`evorew.pour.zoo` -- scripted reference behaviours; :mod:`evorew.pour.evaluate` --

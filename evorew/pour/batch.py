@@ -1,8 +1,9 @@
 """The batched pouring environment for training: N simulations, plain arrays in and out.
 
 ``BatchEnv`` implements the ``VecEnv`` protocol of ``evorew.ppo``: ``reset(seed)`` and
-``step(action) -> (obs, terms, done, info)`` with auto-reset. It bypasses composer's per-step
-Python; rewards are not computed here (the learner applies each member's weights to the terms).
+``step(action) -> (obs, terms, done, info)`` with auto-reset. Rewards are not computed here (the
+learner applies each member's weights to the terms); the dm_env task
+(:class:`~evorew.pour.task.PourTask`) and the Gymnasium env run one simulation of it.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from evorew.pour import actions, props, robot, scene
 from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour.config import TaskConfig
-from evorew.pour.episode import GLASS, RIM, SPILLED
+from evorew.pour.episode import RIM, SPILLED
 from evorew.pour.observation import obs_dim, observe
 from evorew.pour.sim import Simulator
 
@@ -52,10 +53,8 @@ class BatchEnv:
         self._rng = np.random.default_rng(seed)
         self._kin = None  # scratch MjData for forward kinematics at reset
         n = num_envs
-        self.pourer = (
-            liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(self.config), n, self.control_dt)
-            if self.config.liquid == "stream"
-            else None
+        self.pourer = liquid_lib.Pourer(
+            liquid_lib.LiquidModel.from_config(self.config), n, self.control_dt
         )
         self.steps = np.zeros(n, dtype=np.int64)
         self.credit = np.zeros(n)
@@ -70,11 +69,14 @@ class BatchEnv:
         """Reset every simulation; returns the first observations [N, obs_dim] float32."""
         if seed is not None:
             self._rng = np.random.default_rng(seed)
-        self._reset_ids(np.arange(self.num_envs))
+        self.reset_sims(np.arange(self.num_envs))
         self.last = self._measure()
         return self._obs(self.last)
 
-    def _reset_ids(self, ids: np.ndarray) -> None:
+    def reset_sims(self, ids: np.ndarray) -> None:
+        """Start new episodes in simulations ``ids`` (the others go on); :attr:`last` and the
+        observations are refreshed by the next :meth:`step`."""
+        ids = np.asarray(ids, dtype=int)
         if self._kin is None:
             self._kin = mujoco.MjData(self.model)
         qpos = (
@@ -91,9 +93,8 @@ class BatchEnv:
         self.command.restart(ids, fresh)
         ctrl = fresh.target_q if self.config.action_mode != "torque" else np.zeros((len(ids), 7))
         self.sim.reset(ids, qpos, ctrl)
-        if self.pourer is not None:
-            gpos, _ = self.glass_pose()
-            self.pourer.reset(ids, gpos[ids])
+        gpos, _ = self.glass_pose()
+        self.pourer.reset(ids, gpos[ids])
         self.steps[ids] = 0
         self.credit[ids] = 0.0
         self.episode_count[ids] += 1
@@ -118,8 +119,7 @@ class BatchEnv:
         self.steps += 1
         if diverged.any():
             self.diverged_total += int(diverged.sum())
-        if self.pourer is not None:
-            pour_liquid(self.sim, self.layout, self.pourer, *self.glass_pose())
+        pour_liquid(self.sim, self.layout, self.pourer, *self.glass_pose())
         m = self._measure()
         self.last = m
         terms = m.terms()
@@ -134,7 +134,7 @@ class BatchEnv:
         }
         if self.autoreset and done.any():
             ids = np.flatnonzero(done)
-            self._reset_ids(ids)
+            self.reset_sims(ids)
             m = self._measure()
         obs = self._obs(m)
         return obs, terms, done, info
@@ -183,12 +183,9 @@ class BatchEnv:
         self.credit = m.credit
         return m
 
-    def fill_left(self, m: measure_lib.Measurement | None = None) -> np.ndarray:
+    def fill_left(self) -> np.ndarray:
         """[N] share of the liquid still in the glass."""
-        if self.pourer is not None:
-            return self.pourer.state.volume / self.pourer.model.volume0
-        m = m if m is not None else self.last
-        return m.counts[:, GLASS] / self.config.n_particles
+        return self.pourer.state.volume / self.pourer.model.volume0
 
     def _obs(self, m: measure_lib.Measurement) -> np.ndarray:
         lay = self.layout
@@ -199,7 +196,7 @@ class BatchEnv:
             gpos,
             gmat,
             m,
-            self.fill_left(m),
+            self.fill_left(),
             self.steps,
             actions.command_observation(self.command, self.config),
             self.config,
@@ -224,7 +221,7 @@ def pour_liquid(
     the liquid in the glass that exactly cancels, so a full glass is compensated for itself
     only (the compiled model), and the liquid that has left is added to it. The arm holds a
     full glass with zero torque and, as liquid leaves, the overcompensated lighter glass, as
-    with the particle liquid and a real arm told its full load."""
+    with a real arm told its full load."""
     q, qd = layout.particle_qpos, layout.particle_dof
     rel = pourer.step(glass_pos, glass_mat, sim.qpos[:, q])
     b = layout.glass_body
@@ -256,7 +253,8 @@ def initial_qpos(
     kin: mujoco.MjData,
 ) -> np.ndarray:
     """[nq] a randomised initial state: the home pose perturbed by ``init_joint_noise`` and the
-    particles stacked in the glass. ``kin`` is a scratch MjData for forward kinematics."""
+    liquid's spheres in their slots in the full glass. ``kin`` is a scratch MjData for forward
+    kinematics."""
     home = robot.Q_HOME.copy()
     home[6] -= config.init_tilt  # joint 7 turning down tips the glass towards the container
     q = np.clip(home + rng.normal(0.0, config.init_joint_noise, 7), robot.Q_MIN, robot.Q_MAX)
@@ -266,9 +264,6 @@ def initial_qpos(
     gmat = kin.site_xmat[layout.glass_site].reshape(3, 3)
     qpos = model.qpos0.copy()
     qpos[layout.arm_qpos] = q
-    if config.liquid == "stream":
-        pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
-        qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
-    else:
-        qpos[layout.particle_qpos] = scene.initial_particle_positions(config, gpos, gmat)
+    pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
+    qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
     return qpos

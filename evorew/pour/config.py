@@ -3,13 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 #: How actions become controls (``evorew.pour.actions``).
 ACTION_MODES = ("glass_pose", "torque", "joint_delta")
-#: ``stream``: the liquid in the glass is a volume that pours over the lip as a stream of
-#: particles (``evorew.pour.liquid``); ``particles``: every sphere is a contact body from the
-#: start, the first version's liquid, which empties as one avalanche (kept for comparison).
-LIQUID_MODELS = ("stream", "particles")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -19,7 +16,21 @@ class TaskConfig:
     The default particle count (24) was chosen by measurement: it gives a visible stream and a
     4 % mass resolution on the scale; contact cost grows faster than linearly with particles
     (32 cost 1.5x and 64 cost 3x as much per step; BENCHMARKS.md, benchmarks/env_throughput.py).
+
+    The liquid is a volume in the glass that pours over the lip as a stream of particles
+    (``evorew.pour.liquid``), the only liquid model.
     """
+
+    #: Keys of earlier versions, with the value that meant today's task and why the key went
+    #: (``evorew.config.from_dict`` drops the first and refuses any other value with the reason).
+    RETIRED_KEYS: ClassVar[dict[str, tuple[object, str]]] = {
+        "liquid": (
+            "stream",
+            "the first liquid, 'particles' (contact spheres from the start, emptying as one "
+            "avalanche), was retired (issue 17); the stream liquid (evorew.pour.liquid) is the "
+            "only model: remove the key, and re-run what was made with the particle liquid",
+        )
+    }
 
     n_particles: int = 24
     """Number of liquid particles (spheres on three slide joints each)."""
@@ -29,10 +40,8 @@ class TaskConfig:
     """Total mass of all particles (what the glass holds)."""
     target_fraction: float = 0.6
     """Target pour mass as a share of ``liquid_mass`` (must be below 1)."""
-    liquid: str = "stream"
-    """The liquid model, one of :data:`LIQUID_MODELS`."""
     discharge_coefficient: float = 0.15
-    """Weir discharge coefficient of the ``stream`` liquid over the glass's lip (0.6 is water
+    """Weir discharge coefficient of the liquid over the glass's lip (0.6 is water
     over a sharp lip; smaller pours more slowly at the same tilt, like a more viscous liquid).
     0.15 gives a 2 s stream to the target at a steady 0.25 rad/s tip (water 1.5 s;
     benchmarks/liquid_flow.py)."""
@@ -114,10 +123,6 @@ class TaskConfig:
             f"particle_radius must be in [0.004, 0.015] m, got {self.particle_radius}",
         )
         need(self.liquid_mass > 0, f"liquid_mass must be > 0, got {self.liquid_mass}")
-        need(
-            self.liquid in LIQUID_MODELS,
-            f"liquid must be one of {LIQUID_MODELS}, got {self.liquid!r}",
-        )
         need(
             0 < self.discharge_coefficient <= 1,
             f"discharge_coefficient must be in (0, 1], got {self.discharge_coefficient}",

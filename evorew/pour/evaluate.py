@@ -111,7 +111,7 @@ def rollout(
             warnings[i].append(
                 f"physics diverged at t={(k + 1) * env.control_dt:.2f} s; the simulation was reset"
             )
-            env._reset_ids(np.array([i]))
+            env.reset_sims(np.array([i]))
         gpos, gmat = env.glass_pose()
         cols["ee_pos"].append(gpos - gpos0)
         cols["glass_mat"].append(gmat)

@@ -1,9 +1,10 @@
 """A Gymnasium environment of the pouring task (one simulation), registered as ``evorew/Pour-v0``.
 
-It wraps :class:`~evorew.pour.batch.BatchEnv` with one simulation, so it shares the scene,
-measurement, observation and action mapping with training. The reward is the paper's formula
-with the environment's :class:`~evorew.reward.RewardWeights`; the separate terms are in ``info``.
-Episodes end by truncation at the time limit.
+It adapts the dm_env task :class:`~evorew.pour.task.PourTask` (a one-simulation
+:class:`~evorew.pour.batch.BatchEnv`), so it runs the scene, liquid, measurement, observation
+and action mapping of training. The reward is the paper's formula with the environment's
+:class:`~evorew.reward.RewardWeights`; the separate terms are in ``info``. Episodes end by
+truncation at the time limit, or terminate if the physics diverges.
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import gymnasium as gym
 import numpy as np
 
 from evorew import reward as reward_lib
-from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
+from evorew.pour.task import PourTask
 
 ENV_ID = "evorew/Pour-v0"
 
@@ -32,27 +33,27 @@ class PourEnv(gym.Env):
         weights: reward_lib.RewardWeights | None = None,
         render_mode: str | None = None,
     ):
-        self.config = config or TaskConfig()
-        self.weights = weights or reward_lib.RewardWeights()
+        self._task = PourTask(config, weights, seed=0)
+        self.config, self.weights = self._task.config, self._task.weights
         self.render_mode = render_mode
-        self._env = BatchEnv(1, seed=0, config=self.config, autoreset=False)
-        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (self._env.obs_dim,), np.float32)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (self._env.act_dim,), np.float32)
+        env = self._task.env
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (env.obs_dim,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (env.act_dim,), np.float32)
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        obs = self._env.reset(int(self.np_random.integers(2**31)))
-        return obs[0], {}
+        ts = self._task.reset(int(self.np_random.integers(2**31)))
+        return ts.observation["state"], {}
 
     def step(self, action):
-        obs, terms, done, info = self._env.step(np.asarray(action, dtype=np.float64)[None])
-        acc, t, eff = (float(v) for v in terms[0])
-        r = float(reward_lib.reward(acc, t, eff, self.weights))
-        out: dict[str, Any] = {k: float(v[0]) for k, v in info.items()}
-        out.update(accuracy=acc, time=t, effort=eff)
-        diverged = bool(info["diverged"][0])
-        return obs[0], r, diverged, bool(done[0]) and not diverged, out
+        ts = self._task.step(action)
+        if ts.first():  # the dm_env task started a new episode: gymnasium asks for reset()
+            raise RuntimeError("the episode is over: call reset() before step()")
+        out: dict[str, Any] = {k: float(v[0]) for k, v in self._task.info.items()}
+        out.update(zip(("accuracy", "time", "effort"), (float(v) for v in self._task.terms)))
+        diverged = ts.last() and ts.discount == 0.0
+        return ts.observation["state"], ts.reward, diverged, ts.last() and not diverged, out
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -61,7 +62,7 @@ class PourEnv(gym.Env):
 
         if self._renderer is None:
             self._renderer = Renderer(self.config)
-        return self._renderer.frame_from_data(self._env.sim.data(0))
+        return self._renderer.frame_from_data(self._task.data)
 
     def close(self):
         if self._renderer is not None:

@@ -1,4 +1,4 @@
-"""The glass, the particle liquid, and the container on its digital scale (composer entities).
+"""The glass, the liquid's spheres, and the container on its digital scale (composer entities).
 
 All collision geometry is boxes and spheres (MJX-friendly).
 """
@@ -64,17 +64,12 @@ def _open_box(
 
 
 class Glass(composer.Entity):
-    """An open glass with box walls, rigidly held at the flange by a short bracket.
+    """An open glass with box walls, rigidly held at the flange by a short bracket, gravity
+    compensated (the liquid's share is added as it pours: ``evorew.pour.batch.pour_liquid``)."""
 
-    ``payload`` (kg) is added to the glass's gravity compensation, as a Panda controller is told
-    its end-effector load: by default the full liquid, so a still arm holds a full glass still.
-    """
-
-    def _build(self, name: str = "glass", payload: float = 0.0) -> None:
+    def _build(self, name: str = "glass") -> None:
         self._mjcf_root = mjcf.RootElement(model=name)
-        body = self._mjcf_root.worldbody.add(
-            "body", name="glass", gravcomp=1.0 + payload / (GLASS_MASS + 0.01)
-        )
+        body = self._mjcf_root.worldbody.add("body", name="glass", gravcomp=1.0)
         _open_box(
             body,
             GLASS_INNER_HALF,
@@ -123,9 +118,9 @@ class Liquid(composer.Entity):
     """``n`` frictionless spheres, each on three world-aligned slide joints.
 
     Every particle body sits at the world origin, so its three joint positions *are* its world
-    position; three slide joints cost about 1/1.6 of a free joint (measured). With
-    ``ghost=True`` the spheres start without contacts (the ``stream`` liquid switches each one on
-    when it leaves the glass; ``evorew.pour.liquid``).
+    position; three slide joints cost about 1/1.6 of a free joint (measured). The spheres start
+    without contacts, as ghosts of the liquid in the glass; the liquid switches each one on when
+    it leaves the glass (``evorew.pour.liquid``).
     """
 
     def _build(
@@ -134,7 +129,6 @@ class Liquid(composer.Entity):
         radius: float = 0.0085,
         mass: float = 0.2 / 32,
         name: str = "liquid",
-        ghost: bool = False,
     ) -> None:
         self._mjcf_root = mjcf.RootElement(model=name)
         self._mjcf_root.default.joint.damping = 0.002
@@ -153,8 +147,8 @@ class Liquid(composer.Entity):
                 size=[radius],
                 mass=mass,
                 rgba=_LIQUID_RGBA,
-                contype=0 if ghost else LIQUID_CONTYPE,
-                conaffinity=0 if ghost else LIQUID_CONAFFINITY,
+                contype=0,  # a ghost until it leaves the glass (then LIQUID_CONTYPE)
+                conaffinity=0,
                 condim=1,
                 solref=[0.01, 1.0],
                 priority=0,

@@ -1,9 +1,9 @@
-"""The pouring scene: the Panda holding the glass of particles over a container on a scale.
+"""The pouring scene: the Panda holding the glass of liquid over a container on a scale.
 
 :func:`build_scene` composes the entities into one MJCF model; :func:`compile_scene` compiles it
-and returns the :class:`Layout` (indices into MuJoCo's arrays) that the batched environment, the
-dm_env task, the controllers and the evaluator read. World frame: x forward from the robot, y left,
-z up, robot base at the origin on the floor.
+and returns the :class:`Layout` (indices into MuJoCo's arrays) that the batched environment (and
+through it the dm_env and Gymnasium envs), the controllers and the evaluator read. World frame: x
+forward from the robot, y left, z up, robot base at the origin on the floor.
 """
 
 from __future__ import annotations
@@ -65,7 +65,7 @@ def _glass_home(config: TaskConfig) -> np.ndarray:
 
 @dataclasses.dataclass
 class Scene:
-    """The composed entities (kept for the dm_env task and for tests)."""
+    """The composed entities (:func:`make_layout` reads their indices)."""
 
     arena: composer.Arena
     panda: robot.Panda
@@ -118,10 +118,10 @@ def build_scene(config: TaskConfig) -> Scene:
 
     panda = robot.Panda(action_mode=config.action_mode)
     arena.attach(panda)
-    # A controller is told the full liquid as payload. The particle liquid weighs on the glass
-    # itself; the stream liquid's ghosts do not, so its glass starts compensated for itself
-    # only, and batch.pour_liquid adds the poured liquid to its compensation as it leaves.
-    glass = props.Glass(payload=config.liquid_mass if config.liquid == "particles" else 0.0)
+    # A controller is told the full liquid as payload. The liquid's ghosts in the glass weigh
+    # nothing, so the glass starts compensated for itself only, and batch.pour_liquid adds the
+    # poured liquid to its compensation as it leaves.
+    glass = props.Glass()
     panda.flange_site.attach(glass.mjcf_model).set_attributes(
         pos=GLASS_IN_FLANGE_POS, quat=GLASS_IN_FLANGE_QUAT
     )
@@ -129,7 +129,6 @@ def build_scene(config: TaskConfig) -> Scene:
         n=config.n_particles,
         radius=config.particle_radius,
         mass=config.particle_mass,
-        ghost=config.liquid == "stream",
     )
     arena.attach(liquid)
 
@@ -187,27 +186,6 @@ def _xyaxes(forward: np.ndarray) -> list[float]:
     x /= np.linalg.norm(x)
     y = np.cross(x, f)
     return [*x.tolist(), *y.tolist()]
-
-
-def initial_particle_positions(
-    config: TaskConfig, glass_pos: np.ndarray, glass_mat: np.ndarray
-) -> np.ndarray:
-    """[P, 3] world positions of a particle lattice filling the glass from its bottom."""
-    r = config.particle_radius
-    spacing = 2 * r + 0.0005
-    per_row = max(1, int((2 * props.GLASS_INNER_HALF) // spacing))
-    offsets = (np.arange(per_row) - (per_row - 1) / 2) * spacing
-    pts = []
-    k = 0
-    while len(pts) < config.n_particles:
-        z = -props.GLASS_INNER_HALF_HEIGHT + r + 0.0005 + k * spacing
-        shift = (spacing / 4) * (k % 2)
-        for ox in offsets:
-            for oy in offsets:
-                pts.append((ox + shift * 0.5, oy - shift * 0.5, z))
-        k += 1
-    local = np.asarray(pts[: config.n_particles])
-    return glass_pos + local @ glass_mat.T
 
 
 def compile_scene(config: TaskConfig) -> tuple[mujoco.MjModel, Layout, Scene]:

@@ -8,6 +8,7 @@ import pytest
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER
+from tests.pour.by_hand import place_particles
 
 SHORT = TaskConfig(n_particles=8, episode_seconds=0.2)
 
@@ -80,18 +81,15 @@ def test_divergence_resets_only_that_simulation():
 
 
 def test_scale_weighs_the_particles_in_the_container():
-    cfg = TaskConfig(n_particles=6, liquid="particles")  # particles placed by hand
+    cfg = TaskConfig(n_particles=6)  # particles placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
     m0 = env.last
     assert abs(m0.mass[0]) < 1e-6, "an empty container reads zero after the tare"
     c = env.geometry.container_centre
-    lay = env.layout
-    q = env.sim.qpos.copy()
     pts = c + np.array(
         [[dx, dy, cfg.particle_radius + 0.002] for dx in (-0.03, 0, 0.03) for dy in (-0.02, 0.02)]
     )
-    q[0, lay.particle_qpos] = pts
-    env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
+    place_particles(env, pts)
     for _ in range(40):
         env.step(np.zeros((1, env.act_dim)))
     assert env.last.counts[0, CONTAINER] == 6

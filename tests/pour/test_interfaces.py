@@ -2,11 +2,13 @@
 
 import unittest
 
+import dm_env
 import numpy as np
 import pytest
 from dm_env import test_utils
 
 from evorew.pour import task
+from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.gym_env import ENV_ID, PourEnv, register
 
@@ -22,23 +24,49 @@ def test_dm_env_reward_is_the_paper_formula():
     env = task.load(SMALL, seed=1)
     env.reset()
     ts = env.step(np.full(env.action_spec().shape, 0.5))
-    m = env.task.last
-    w = env.task.weights
+    m, w = env.last, env.weights
     want = np.exp(-m.time[0] / w.w_t) * w.w_a * m.accuracy[0] - w.w_e * m.effort[0]
     assert ts.reward == pytest.approx(want)
     assert m.effort[0] > 0
 
 
-def test_dm_env_pours_a_stream_that_lands():
-    """The dm_env task runs the same liquid as the batched env: tipped, the glass releases
-    spheres, and they collide (they end above the floor, not fallen through it)."""
-    env = task.load(TaskConfig(n_particles=6, episode_seconds=2.0, init_tilt=1.5), seed=0)
-    ts = env.reset()
+def test_dm_env_episode_is_the_batched_env_episode():
+    """The dm_env task is a one-simulation BatchEnv: the same seed and actions give the same
+    observations, terms and particles; the episode ends by truncation (discount 1) at the
+    time limit."""
+    cfg = TaskConfig(n_particles=6, episode_seconds=2.0, init_tilt=1.5)
+    env = task.load(cfg, seed=0)
+    ts = env.reset(seed=5)
+    batch = BatchEnv(1, seed=5, config=cfg, backend="batch", autoreset=False)
+    np.testing.assert_allclose(ts.observation["state"], batch.reset(5)[0], atol=1e-6)
+    action = np.full(env.action_spec().shape, 0.3)
+    steps = 0
     while not ts.last():
-        ts = env.step(np.full(env.action_spec().shape, 0.3))
-    m, pos = env.task.last, env.physics.data.qpos[env.task._layout.particle_qpos]
-    assert m.counts[0, 0] < 6, "the tipped glass must pour"
+        ts = env.step(action)
+        obs, terms, _, _ = batch.step(action[None])
+        steps += 1
+        assert ts.discount == 1.0
+    assert steps == cfg.episode_steps and ts.step_type == dm_env.StepType.LAST
+    np.testing.assert_allclose(ts.observation["state"], obs[0], atol=1e-4)
+    np.testing.assert_allclose(env.terms, terms[0], atol=1e-6)
+    pos = env.env.particle_pos()[0]
+    np.testing.assert_allclose(pos, batch.particle_pos()[0], atol=1e-4)
+    assert env.last.counts[0, 0] < 6, "the tipped glass must pour"
     assert (pos[:, 2] > 0.0).all(), "released spheres must collide with the world"
+    assert env.step(action).first(), "a step after the last starts a new episode"
+
+
+def test_dm_env_renders_its_simulation():
+    from evorew.pour.render import Renderer
+
+    env = task.load(SMALL, seed=0)
+    env.reset()
+    r = Renderer(SMALL, width=64, height=48)
+    try:
+        frame = r.frame_from_data(env.data)
+    finally:
+        r.close()
+    assert frame.shape == (48, 64, 3) and frame.std() > 1.0
 
 
 def test_gymnasium_env_passes_check_env():

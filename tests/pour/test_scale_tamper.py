@@ -9,6 +9,7 @@ from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER
 from evorew.pour.kinematics import ik_step
+from tests.pour.by_hand import place_particles
 
 
 @pytest.mark.slow
@@ -32,13 +33,11 @@ def test_glass_pressing_on_the_container_reads_zero():
 
 
 def test_a_particle_stuck_inside_the_pan_still_weighs_what_it_weighs():
-    cfg = TaskConfig(n_particles=2, liquid="particles")  # a particle placed by hand
+    cfg = TaskConfig(n_particles=2)  # a particle placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
-    c, lay = env.geometry.container_centre, env.layout
-    q = env.sim.qpos.copy()
+    c = env.geometry.container_centre
     # particle 0 half sunk into the container floor, near the plate: the classic tunnelling case
-    q[0, lay.particle_qpos[0]] = c + np.array([0.01, 0.01, -0.02])
-    env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
+    place_particles(env, c + np.array([[0.01, 0.01, -0.02]]))
     for _ in range(50):
         env.step(np.zeros((1, env.act_dim)))
     assert env.last.mass[0] == pytest.approx(cfg.particle_mass, abs=0.3 * cfg.particle_mass)
@@ -65,17 +64,15 @@ def test_liquid_landing_on_the_rim_rolls_off_and_only_what_falls_in_is_weighed()
     crest falls in or out; none rests on the rim where the scale would weigh it as poured."""
     from evorew.pour import props
 
-    cfg = TaskConfig(n_particles=8, liquid="particles")  # particles placed by hand
+    cfg = TaskConfig(n_particles=8)  # particles placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
-    c, lay = env.geometry.container_centre, env.layout
+    c = env.geometry.container_centre
     crest = props.CONTAINER_INNER_HALF + props.CONTAINER_WALL / 2
     z = props.CONTAINER_WALL_HEIGHT + cfg.particle_radius + 0.004
     offsets = (0.002, -0.002, 0.001, -0.001)
     pts = [c + [crest + o, y, z] for y, o in zip((-0.04, -0.01, 0.02, 0.05), offsets)]
     pts += [c + [x, crest + o, z] for x, o in zip((-0.04, 0.0, 0.03, 0.05), offsets)]
-    q = env.sim.qpos.copy()
-    q[0, lay.particle_qpos] = np.array(pts)
-    env.sim.reset(np.array([0]), q, env.sim.ctrl.copy())
+    place_particles(env, np.array(pts))
     for _ in range(100):
         env.step(np.zeros((1, env.act_dim)))
     inside = int(env.last.counts[0, CONTAINER])
