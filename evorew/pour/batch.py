@@ -1,8 +1,9 @@
 """The batched pouring environment for training: N simulations, plain arrays in and out.
 
 ``BatchEnv`` implements the ``VecEnv`` protocol of ``evorew.ppo``: ``reset(seed)`` and
-``step(action) -> (obs, terms, done, info)`` with auto-reset. It bypasses composer's per-step
-Python; rewards are not computed here (the learner applies each member's weights to the terms).
+``step(action) -> (obs, terms, done, info)`` with auto-reset. Rewards are not computed here (the
+learner applies each member's weights to the terms); the dm_env task
+(:class:`~evorew.pour.task.PourTask`) and the Gymnasium env run one simulation of it.
 """
 
 from __future__ import annotations
