@@ -34,15 +34,15 @@ from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER, GLASS, target_count
 from evorew.reward import RewardWeights, credited_fraction, reward
 
-OMEGAS = (0.2, 0.35, 0.6, 1.0, 1.6, 2.5)
-STOPS = (0.55, 0.65, 0.75, 0.85, 0.95)
+OMEGAS = (0.2, 0.35, 0.6, 0.8, 1.0, 1.2, 1.4, 1.7, 2.0, 2.5)
+STOPS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
 PRE_TILT = 1.0
 REST_TILT = 0.3
 W_T = (1.0, 2.5, 4.0, 5.5, 7.0)
 W_E = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
-def run(config: TaskConfig, episodes: int, seed: int) -> dict[str, np.ndarray]:
+def run(config: TaskConfig, episodes: int, seed: int, threads: int = 1) -> dict[str, np.ndarray]:
     """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch.
 
     Returns arrays over the batch: ``omega``, ``stop`` [N]; ``terms`` [T, N, 3]; ``fill``
@@ -53,7 +53,7 @@ def run(config: TaskConfig, episodes: int, seed: int) -> dict[str, np.ndarray]:
     stop = np.repeat([g[1] for g in grid], episodes)
     # episode e of every pair sees the same draw: seeds depend on the episode index only
     seeds = np.tile(np.arange(episodes) + 1000 * seed, len(grid))
-    env = BatchEnv(n, seed=seeds, config=config, autoreset=False, threads=0)
+    env = BatchEnv(n, seed=seeds, config=config, autoreset=False, threads=threads)
     lo, hi = actions.pose_limits(config)
     tilt = np.zeros(n)
     back = np.zeros(n, bool)
@@ -105,10 +105,11 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     args = ap.parse_args()
     config = TaskConfig()
     t0 = time.perf_counter()
-    r = run(config, args.episodes, args.seed)
+    r = run(config, args.episodes, args.seed, args.threads)
     print(
         f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace and "
         f"rule) in {time.perf_counter() - t0:.0f} s\n"
@@ -127,6 +128,7 @@ def main() -> None:
             f"{r['fill'][k].mean():5.2f} +- {r['fill'][k].std():4.2f} | "
             f"{np.nanmedian(r['stream'][k]):8.2f} | {r['effort'][k].mean():8.2f}"
         )
+    still = _hold_effort(config)
     print("\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s)")
     print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in W_T))
     for we in W_E:
@@ -134,11 +136,10 @@ def main() -> None:
         for wt in W_T:
             wts = RewardWeights(w_t=wt, w_e=we)
             ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
-            still = -we * _hold_effort(config)
             means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in OMEGAS}
             w_best = max(means, key=means.get)
             k = (r["omega"] == w_best) & (r["stop"] == best[w_best])
-            if means[w_best] < still:
+            if means[w_best] < -we * still:
                 cells.append(f"{'none':>13}")
             else:
                 cells.append(f"{w_best:5.2f} ({np.nanmedian(r['stream'][k]):4.2f})")

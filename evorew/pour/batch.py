@@ -17,9 +17,14 @@ from evorew.pour import actions, props, robot, scene
 from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour.config import TaskConfig
-from evorew.pour.episode import RIM, SPILLED
+from evorew.pour.episode import CONTAINER, RIM, SPILLED
 from evorew.pour.observation import obs_dim, observe
 from evorew.pour.sim import Simulator
+
+#: A poured particle that stays slower than this (m/s) in the container or on the table for
+#: ``SETTLE_STEPS`` control steps has settled and is frozen (:func:`freeze_settled`).
+SETTLE_SPEED = 0.02
+SETTLE_STEPS = 5
 
 
 class BatchEnv:
@@ -57,6 +62,7 @@ class BatchEnv:
             self.model.body_mass[lay.glass_body]
         )
         self._container_body = self.model.body("scale/base").id
+        self._pan_body = self.model.body("scale/container").id
         self.sim = Simulator(self.model, lay, num_envs, backend, threads)
         self.num_envs, self.obs_dim = num_envs, obs_dim(cfg)
         self.act_dim = actions.action_dim(cfg)
@@ -71,6 +77,10 @@ class BatchEnv:
         self.container_centre = np.tile(self.geometry.container_centre, (n, 1))
         self.command = actions.initial_command(np.tile(robot.Q_HOME, (n, 1)), cfg)
         self.episode_count = np.zeros(n, dtype=np.int64)
+        p = cfg.n_particles
+        self.frozen = np.zeros((n, p), bool)
+        self.frozen_in = np.zeros((n, p), bool)
+        self._still = np.zeros((n, p), np.int32)
         self.last: measure_lib.Measurement | None = None
         self.diverged_total = 0
         self.reset(seed)
@@ -129,6 +139,9 @@ class BatchEnv:
                 viscosity=np.array([d.viscosity for d in draws]),
             )
             hang_liquid(self.sim, lay, self.pourer, cfg)
+        self.frozen[ids] = False
+        self.frozen_in[ids] = False
+        self._still[ids] = 0
         self.steps[ids] = 0
         self.credit[ids] = 0.0
         self.scale_display[ids] = 0.0
@@ -171,6 +184,7 @@ class BatchEnv:
         hang_liquid(self.sim, self.layout, self.pourer, cfg)
         m = self._measure()
         self.last = m
+        self._freeze_settled(m)
         terms = m.terms()
         terms[diverged] = 0.0  # a diverged step earns nothing
         done = (self.steps >= cfg.episode_steps) | diverged
@@ -185,6 +199,21 @@ class BatchEnv:
             self.reset_sims(np.flatnonzero(done))
             self._measure()
         return self._obs(), terms, done, info
+
+    def _freeze_settled(self, m: measure_lib.Measurement) -> None:
+        """Freeze the poured particles that have settled (see :func:`freeze_settled`)."""
+        lay = self.layout
+        speed = np.linalg.norm(self.sim.qvel[:, lay.particle_dof], axis=-1)
+        resting = (m.classes == CONTAINER) | (m.classes == SPILLED)
+        slow = self.pourer.state.active & ~self.frozen & resting & (speed < SETTLE_SPEED)
+        self._still = np.where(slow, self._still + 1, 0)
+        new = self._still >= SETTLE_STEPS
+        if new.any():
+            freeze_settled(self.sim, lay, new)
+            self.frozen |= new
+            self.frozen_in |= new & (m.classes == CONTAINER)
+        weight = self.frozen_in.sum(-1) * self.pourer.state.particle_volume * liquid_lib.DENSITY
+        self.sim.xfrc_applied[:, self._pan_body, 2] = weight * liquid_lib.GRAVITY[2]
 
     @property
     def target_q(self) -> np.ndarray:
@@ -219,8 +248,9 @@ class BatchEnv:
 
     def _measure(self) -> measure_lib.Measurement:
         gpos, gmat = self.glass_pose()
+        # the scale reports its reading averaged over the control step (an integrating ADC)
         raw = scene.load_reading(
-            self.sim.sensordata, self.layout.load_sensor_adr, self.layout.glass_contact_adr
+            self.sim.sensor_mean, self.layout.load_sensor_adr, self.layout.glass_contact_adr
         )
         tau = self.motor_torque() if self.config.effort_gravity else self.sim.actuator_force
         m = measure_lib.measure(
@@ -336,6 +366,20 @@ def pour_liquid(
     sim_i, part_i = np.nonzero(ghosts)
     sim.qpos[sim_i[:, None], q[part_i]] = pos[sim_i, part_i]
     sim.qvel[sim_i[:, None], qd[part_i]] = vel[sim_i, part_i]
+
+
+def freeze_settled(sim: Simulator, layout: scene.Layout, new: np.ndarray) -> None:
+    """Freeze particles ``new`` [N, P] that have come to rest in the container or on the table:
+    contacts off, held where they are (gravity compensated, at rest). Liquid parcels do not
+    collide with each other, so a settled one only presses on its support; the env puts the
+    weight of those in the container on the scale's pan as an external force instead
+    (``xfrc_applied``), which the scale's force sensor reads exactly as it read the contact.
+    A settled particle costs no contact from then on. (Only a glass dipped into the container
+    would have pushed it; frozen, it stays put.)"""
+    sims, parts = np.nonzero(new)
+    sim.set_contacts(sims, layout.particle_geoms[parts], layout.particle_bodies[parts], 0, 0)
+    sim.body_gravcomp[sims, layout.particle_bodies[parts]] = 1.0
+    sim.qvel[sims[:, None], layout.particle_dof[parts]] = 0.0
 
 
 def hang_liquid(

@@ -59,11 +59,13 @@ DENSITY = 1000.0
 GRAVITY = np.array([0.0, 0.0, -9.81])
 #: Rim samples per edge of the square mouth for the outflow integral.
 RIM_SAMPLES = 16
-#: Gap between a new stream particle and the lip / other particles, m.
+#: Gap between a new stream particle and the lip, m.
 SPAWN_GAP = 0.001
-#: Most stream particles released per simulation and control step (they are placed at separate
-#: points along the lip; a backlog waits for the next step).
-MAX_SPAWN = 3
+#: Most stream particles released per simulation and control step (at the rim points with the
+#: most head; a backlog waits for the next step). 12 a step is 720 g/s of the 200 g liquid,
+#: above the mouth's orifice flow at full tilt (about 410 g/s at Cd 0.15, 600 g/s at 0.22), so
+#: the cap never holds the stream back.
+MAX_SPAWN = 12
 #: Time constant of the low-pass filter on the glass acceleration that sets the effective
 #: gravity's magnitude in the weir law (finite differences of the glass position are noisy at
 #: the control rate), s. The surface's direction follows the slosh oscillator instead.
@@ -458,9 +460,11 @@ class Pourer:
         s.slope = y + eq
 
     def _release(self, sims, owed, head, glass_pos, glass_mat, up_world, g_mag, particle_pos):
+        # Liquid parcels do not collide with each other (props.LIQUID_CONAFFINITY), so a new
+        # particle needs no clearance from the others: each leaves at one of the rim points
+        # with the most head, at most MAX_SPAWN per step (``particle_pos`` is not needed).
         m, s = self.model, self.state
         out_sim, out_p, out_pos, out_vel = [], [], [], []
-        clear = 2 * m.radius + SPAWN_GAP
         lift = np.array([0.0, 0.0, m.radius + SPAWN_GAP])
         for i in sims:
             wet = np.flatnonzero(head[i] > 0)
@@ -474,16 +478,8 @@ class Pourer:
             norm = np.linalg.norm(axis)
             direction = axis / norm if norm > 1e-6 else np.zeros(3)
             v = s.vel[i] + np.sqrt(g_mag[i] * h_mean) * direction
-            others = particle_pos[i][s.active[i]]
-            picked: list[np.ndarray] = []
-            for k in wet[np.argsort(-head[i, wet], kind="stable")]:
-                if len(picked) >= min(owed[i], MAX_SPAWN):
-                    break
-                p = glass_pos[i] + glass_mat[i] @ (self._rim[k] + lift)
-                near = [*picked, *others]
-                if near and np.min(np.linalg.norm(np.asarray(near) - p, axis=-1)) < clear:
-                    continue
-                picked.append(p)
+            take = wet[np.argsort(-head[i, wet], kind="stable")][: min(owed[i], MAX_SPAWN)]
+            picked = glass_pos[i] + (self._rim[take] + lift) @ glass_mat[i].T
             ghosts = np.flatnonzero(~s.active[i])[::-1]  # the top of the liquid leaves first
             for p, j in zip(picked, ghosts):
                 s.active[i, j] = True

@@ -46,7 +46,9 @@ class Simulator:
       (per-simulation collision bits; write them with :meth:`set_contacts`), body_gravcomp
       [N, nbody] (per-simulation gravity compensation, writable),
       site_xpos [N, nsite, 3], site_xmat [N, nsite, 9], sensordata [N, nsensordata],
-      actuator_force [N, nu], xpos [N, nbody, 3].
+      sensor_mean [N, nsensordata] (the last :meth:`step`'s average), actuator_force [N, nu],
+      xpos [N, nbody, 3], qfrc_gravcomp [N, nv] (the gravity compensation's joint forces),
+      xfrc_applied [N, nbody, 6] (writable: external forces on bodies for the next step).
     """
 
     def __init__(
@@ -91,6 +93,7 @@ class Simulator:
             self.xpos = np.zeros((n, model.nbody, 3))
             self.qfrc_gravcomp = np.zeros((n, model.nv))
             self.xfrc_applied = np.zeros((n, model.nbody, 6))
+        self.sensor_mean = np.zeros((n, model.nsensordata))
 
     def _warnings(self) -> np.ndarray:
         """[N] total count of divergence warnings so far."""
@@ -104,29 +107,40 @@ class Simulator:
     def step(self, nstep: int) -> np.ndarray:
         """Advance every simulation by ``nstep`` physics steps with the current ``ctrl``.
 
+        :attr:`sensor_mean` then holds the sensor readings averaged over the ``nstep`` steps
+        (what an integrating ADC, such as a load cell's, reports for the interval), while
+        ``sensordata`` is the last step's.
+
         Returns:
           [N] bool: simulations that diverged during the call (non-finite state or a MuJoCo
           divergence warning); their state is garbage until they are reset.
         """
         before = self._warnings()
-        if self.backend == "batch":
-            try:
-                self._batch.step(nstep=nstep)
-                failed = np.zeros(self.n, bool)
-            except mujoco.batch.SimulationError as e:
-                failed = np.zeros(self.n, bool)
-                failed[e.ids] = True
-        else:
-            failed = np.zeros(self.n, bool)
-            for i, (m, d) in enumerate(zip(self._models, self._datas)):
-                self._push(i, m, d)
-                try:
-                    mujoco.mj_step(m, d, nstep)
-                except mujoco.FatalError:
-                    failed[i] = True
-                self._pull(i, d)
+        failed = np.zeros(self.n, bool)
+        total = np.zeros_like(self.sensordata)
+        for _ in range(nstep):
+            failed |= self._step_once()
+            total += self.sensordata
+        self.sensor_mean = total / nstep
         bad = ~np.isfinite(self.qpos).all(-1) | ~np.isfinite(self.qvel).all(-1)
         return failed | bad | (self._warnings() > before)
+
+    def _step_once(self) -> np.ndarray:
+        failed = np.zeros(self.n, bool)
+        if self.backend == "batch":
+            try:
+                self._batch.step(nstep=1)
+            except mujoco.batch.SimulationError as e:
+                failed[e.ids] = True
+            return failed
+        for i, (m, d) in enumerate(zip(self._models, self._datas)):
+            self._push(i, m, d)
+            try:
+                mujoco.mj_step(m, d, 1)
+            except mujoco.FatalError:
+                failed[i] = True
+            self._pull(i, d)
+        return failed
 
     def _push(self, i: int, m: mujoco.MjModel, d: mujoco.MjData) -> None:
         d.qpos[:], d.qvel[:], d.ctrl[:] = self.qpos[i], self.qvel[i], self.ctrl[i]
@@ -168,6 +182,7 @@ class Simulator:
                 mujoco.mj_forward(m, d)
                 self._pull(i, d)
                 self.ctrl[i] = ctrl[k]
+        self.sensor_mean[ids] = self.sensordata[ids]
 
     def data(self, i: int) -> mujoco.MjData:
         """A standalone MjData holding simulation ``i``'s state (for rendering or Jacobians)."""

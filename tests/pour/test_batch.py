@@ -93,7 +93,7 @@ def test_scale_weighs_the_particles_in_the_container():
     for _ in range(40):
         env.step(np.zeros((1, env.act_dim)))
     assert env.last.counts[0, CONTAINER] == 6
-    assert env.last.mass[0] == pytest.approx(6 * cfg.particle_mass, rel=0.02)
+    assert env.last.mass[0] == pytest.approx(6 * env.episode_params(0)["particle_mass"], rel=0.02)
 
 
 def test_joint_delta_moves_targets():
@@ -144,28 +144,29 @@ def test_a_reset_restarts_the_whole_controller_state():
 
 
 def test_the_arm_carries_the_liquid_still_in_the_glass():
-    """The glass's gravity compensation is told the full liquid; the stream's ghosts weigh
-    nothing, so the liquid in the glass is hung on the glass through its compensation: a still
-    arm holding a full glass needs no torque, and one whose glass has emptied holds the
-    overcompensated, lighter glass (as a real arm told its full load would)."""
-    cfg = TaskConfig(n_particles=8, episode_seconds=4.0, action_mode="joint_delta")
+    """The controller compensates the glass and its nominal payload; the liquid still in the
+    glass hangs on it as a force (the ghost spheres weigh nothing): a still arm holding a full
+    glass of the nominal liquid needs almost no servo torque, one whose glass has emptied
+    holds the overcompensated, lighter glass (as a real arm told its full load would)."""
+    cfg = TaskConfig(n_particles=8, episode_seconds=4.0, action_mode="joint_delta", randomise=False)
     env = BatchEnv(2, seed=0, config=cfg)
     hold = np.zeros((2, env.act_dim))
     for _ in range(25):
         env.step(hold)
     full = np.abs(env.sim.actuator_force).max()
     b, mass = env.layout.glass_body, env.model.body_mass[env.layout.glass_body]
-    np.testing.assert_allclose(env.sim.body_gravcomp[:, b], 1.0)
+    np.testing.assert_allclose(env.sim.body_gravcomp[:, b], 1 + cfg.liquid_mass / mass)
+    weight = env.sim.xfrc_applied[:, b, 2]
+    np.testing.assert_allclose(weight, -cfg.liquid_mass * 9.81, rtol=0.02)
     assert full < 0.02  # N m: nothing to hold
     env.pourer.state.volume[1] = 0.0  # simulation 1's glass is empty (the liquid left)
     for _ in range(25):
         env.step(hold)
-    assert env.sim.body_gravcomp[0, b] == 1.0
-    assert env.sim.body_gravcomp[1, b] == pytest.approx(1 + cfg.liquid_mass / mass)
+    assert env.sim.xfrc_applied[1, b, 2] == 0.0
     tau = np.abs(env.sim.actuator_force)
     assert tau[0].max() < 0.02 and tau[1].max() > 0.2  # 0.2 kg held off by the wrist and arm
     env.reset(0)
-    np.testing.assert_allclose(env.sim.body_gravcomp[:, b], 1.0)  # a reset refills the glass
+    np.testing.assert_allclose(env.sim.xfrc_applied[:, b, 2], weight)  # a reset refills the glass
     loop = BatchEnv(2, seed=0, config=cfg, backend="loop")
     loop.pourer.state.volume[1] = 0.0
     batch = BatchEnv(2, seed=0, config=cfg)

@@ -90,4 +90,4 @@ def test_gymnasium_registration():
 
     register()
     env = gym.make(ENV_ID, config=SMALL)
-    assert env.observation_space.shape == (26 + 6,)  # the base layout and the glass command
+    assert env.observation_space.shape == (32 + 6,)  # the base layout and the glass command

@@ -45,7 +45,7 @@ def test_ik_reaches_a_nearby_glass_pose():
 
 
 def test_glass_pose_actions_map_to_the_pose_range_and_are_rate_limited():
-    cfg = TaskConfig()
+    cfg = TaskConfig(pose_filter_s=0.0)
     q = np.tile(robot.Q_HOME, (2, 1))
     cmd = actions.initial_command(q, cfg)
     lo, hi = actions.pose_limits(cfg)

@@ -86,17 +86,18 @@ def test_a_held_tilt_pours_until_the_surface_reaches_the_lip():
 
 
 def test_ghosts_sit_inside_the_glass_lowest_first():
-    pourer = liquid.Pourer(MODEL, 2, 0.02)
+    model = liquid.LiquidModel.from_config(TaskConfig(n_particles=24))
+    pourer = liquid.Pourer(model, 2, 0.02)
     pourer.reset(np.arange(2), np.zeros((2, 3)))
     mat = np.stack([np.eye(3), rot_x(1.0)])
     pos = pourer.ghost_positions(np.array([[0.0, 0.0, 0.0], [1.0, 2.0, 3.0]]), mat)
     local = np.einsum("nji,npj->npi", mat, pos - np.array([[0.0, 0, 0], [1, 2, 3]])[:, None])
-    r = MODEL.radius
-    assert (np.abs(local[..., :2]) <= MODEL.half - r + 1e-9).all()
-    assert (np.abs(local[..., 2]) <= MODEL.half_height - r + 1e-9).all()
+    r = model.radius
+    assert (np.abs(local[..., :2]) <= model.half - r + 1e-9).all()
+    assert (np.abs(local[..., 2]) <= model.half_height - r + 1e-9).all()
     # upright, the spheres fill the glass from the bottom
     assert local[0, :, 2].max() < 0.0
-    assert len({tuple(p) for p in np.round(pos[0], 6)}) == MODEL.n_particles
+    assert len({tuple(p) for p in np.round(pos[0], 6)}) == model.n_particles
 
 
 def test_every_released_sphere_is_accounted_for():
@@ -107,7 +108,7 @@ def test_every_released_sphere_is_accounted_for():
     for _ in range(cfg.episode_steps):
         env.step(act)
         s = env.pourer.state
-        poured = (env.pourer.model.volume0 - s.volume) / env.pourer.model.particle_volume
+        poured = (s.volume0 - s.volume) / s.particle_volume
         # released spheres follow the outflow (a backlog of at most a step's worth waits)
         assert np.all(s.active.sum(-1) <= np.floor(poured + 0.5) + 1e-9)
         assert np.all(s.active.sum(-1) >= np.floor(poured + 0.5) - liquid.MAX_SPAWN)

@@ -64,7 +64,7 @@ def test_liquid_landing_on_the_rim_rolls_off_and_only_what_falls_in_is_weighed()
     crest falls in or out; none rests on the rim where the scale would weigh it as poured."""
     from evorew.pour import props
 
-    cfg = TaskConfig(n_particles=8)  # particles placed by hand
+    cfg = TaskConfig(n_particles=8, randomise=False)  # particles placed by hand
     env = BatchEnv(1, seed=0, config=cfg)
     c = env.geometry.container_centre
     crest = props.CONTAINER_INNER_HALF + props.CONTAINER_WALL / 2
