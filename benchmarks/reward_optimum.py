@@ -28,6 +28,7 @@ import time
 
 import numpy as np
 
+from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour import actions
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
@@ -106,10 +107,15 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
+    ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--save", default=None, help="write the raw results to this .npz")
     args = ap.parse_args()
-    config = TaskConfig()
+    config = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
+    print(f"task {config}")
     t0 = time.perf_counter()
     r = run(config, args.episodes, args.seed, args.threads)
+    if args.save:
+        np.savez_compressed(args.save, **r)
     print(
         f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace and "
         f"rule) in {time.perf_counter() - t0:.0f} s\n"
