@@ -30,7 +30,9 @@ def pour_actions(cfg: TaskConfig, n: int, seed: int = 0) -> np.ndarray:
     t = (np.arange(cfg.episode_steps) + 1) * cfg.control_dt
     tilt = np.where(t < 3.0, 1.7, 0.0)
     a = rng.normal(0.0, 0.2, (cfg.episode_steps, n, actions.action_dim(cfg)))
-    a[..., 3] += (2 * (tilt - lo[3]) / (hi[3] - lo[3]) - 1)[:, None]
+    pose = np.zeros((len(tilt), 6))
+    pose[:, 3] = tilt
+    a[..., 3] += actions.action_from_pose(pose, cfg)[:, 3][:, None]
     return np.clip(a, -1, 1)
 
 

@@ -64,8 +64,9 @@ def run(config: TaskConfig, episodes: int, seed: int, threads: int = 1) -> dict[
         back |= env.scale_display >= stop
         ahead = np.where(tilt < PRE_TILT, PRE_TILT, tilt + omega * dt)
         tilt = np.where(back, REST_TILT, np.minimum(ahead, hi[3]))
-        a = np.zeros((n, env.act_dim))
-        a[:, 3] = 2 * (tilt - lo[3]) / (hi[3] - lo[3]) - 1
+        pose = np.zeros((n, 6))
+        pose[:, 3] = tilt
+        a = actions.action_from_pose(pose, config)
         _, t, _, _ = env.step(a)
         terms.append(t)
         glass.append(env.last.counts[:, GLASS])
@@ -163,8 +164,7 @@ def _hold_effort(config: TaskConfig) -> float:
 
 
 def _hold_action(config: TaskConfig) -> np.ndarray:
-    lo, hi = actions.pose_limits(config)
-    return 2 * (np.zeros(6) - lo) / (hi - lo) - 1
+    return actions.action_from_pose(np.zeros((1, 6)), config)[0]
 
 
 if __name__ == "__main__":

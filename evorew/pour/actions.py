@@ -2,7 +2,8 @@
 
 * ``glass_pose`` (A = 6, the default): the action is a pose of the glass relative to its home
   pose: an offset of its centre (x, y, z), the tilt towards the container, a turn about the
-  vertical (yaw) and a sideways roll. A first-order filter (``pose_filter_s``) smooths the
+  vertical (yaw) and a sideways roll; an action of 0 is the home pose (:func:`pose_from_action`).
+  A first-order filter (``pose_filter_s``) smooths the
   asked-for pose, and the commanded pose follows it at most at
   :attr:`~evorew.pour.config.TaskConfig.pose_speed`, ``pose_turn_rate`` and, tipping back,
   ``pose_untilt_rate`` (so that per-step exploration noise neither flings nor jitters the glass,
@@ -100,6 +101,24 @@ def pose_limits(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.array([-px, -py, -pz, t0, -turn, -turn]), np.array([px, py, pz, t1, turn, turn])
 
 
+def pose_from_action(action: np.ndarray, config: TaskConfig) -> np.ndarray:
+    """The glass pose [N, 6] an action [N, 6] in [-1, 1] asks for: piecewise linear in each
+    component, with 0 the home pose (upright, no offset) and -1 / +1 the ends of
+    :func:`pose_limits`. So a policy that outputs zeros holds the glass still and upright, and
+    exploration noise around it does not tip the glass into a pour."""
+    lo, hi = pose_limits(config)
+    a = np.clip(action, -1.0, 1.0)
+    return np.where(a >= 0, a * hi, -a * lo)
+
+
+def action_from_pose(pose: np.ndarray, config: TaskConfig) -> np.ndarray:
+    """The action [N, 6] that asks for glass poses ``pose`` [N, 6] (the inverse of
+    :func:`pose_from_action`, clipped to the pose range)."""
+    lo, hi = pose_limits(config)
+    p = np.clip(pose, lo, hi)
+    return np.where(p >= 0, p / hi, -p / lo)
+
+
 def initial_command(q: np.ndarray, config: TaskConfig) -> Command:
     """The command at an episode start from joint angles ``q`` [N, 7]: hold still there."""
     pose = np.zeros((len(q), 6))
@@ -134,8 +153,7 @@ def action_to_ctrl(
             command.target_q + action * config.joint_delta_max, robot.Q_MIN, robot.Q_MAX
         )
         return command.target_q
-    lo, hi = pose_limits(config)
-    wanted = lo + (action + 1.0) * 0.5 * (hi - lo)
+    wanted = pose_from_action(action, config)
     alpha = 1.0 if config.pose_filter_s <= 0 else min(1.0, dt / config.pose_filter_s)
     command.goal = command.goal + alpha * (wanted - command.goal)
     up = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt

@@ -189,8 +189,10 @@ class TaskConfig:
             f"pose_position_range must be 3 positive lengths, got {self.pose_position_range}",
         )
         need(
-            len(self.pose_tilt_range) == 2 and self.pose_tilt_range[0] < self.pose_tilt_range[1],
-            f"pose_tilt_range must be (low, high) with low < high, got {self.pose_tilt_range}",
+            len(self.pose_tilt_range) == 2
+            and self.pose_tilt_range[0] < 0 < self.pose_tilt_range[1],
+            f"pose_tilt_range must be (low, high) with low < 0 < high (an action of 0 is "
+            f"upright), got {self.pose_tilt_range}",
         )
         need(self.pose_turn_range > 0, "pose_turn_range must be > 0")
         need(self.pose_filter_s >= 0, "pose_filter_s must be >= 0 (0: no filter)")

@@ -58,7 +58,10 @@ def test_glass_pose_actions_map_to_the_pose_range_and_are_rate_limited():
     for _ in range(400):
         actions.action_to_ctrl(act, cmd, cfg, dt)
     np.testing.assert_allclose(cmd.pose[0], [hi[0], lo[1], 0.0, hi[3], 0.0, 0.0])
-    assert cmd.pose[1, 3] == pytest.approx((lo[3] + hi[3]) / 2), "action 0 is mid-range"
+    assert cmd.pose[1, 3] == 0.0, "action 0 is the home pose: upright"
+    np.testing.assert_allclose(
+        actions.action_from_pose(actions.pose_from_action(act, cfg), cfg), act, atol=1e-12
+    )
 
 
 def test_the_tilt_action_tips_the_glass_towards_the_container():

@@ -70,8 +70,9 @@ def _tilt_then_stop(rate: float, config: TaskConfig, final: float = 1.1, seconds
     tilt = 0.0
     for _ in range(int(seconds / config.control_dt)):
         tilt = min(final, tilt + rate * config.control_dt)
-        a = np.zeros((1, env.act_dim))
-        a[0, 3] = 2 * (tilt - lo[3]) / (hi[3] - lo[3]) - 1
+        pose = np.zeros((1, 6))
+        pose[0, 3] = tilt
+        a = actions.action_from_pose(pose, config)
         env.step(a)
     return 1.0 - env.fill_left()[0]
 
@@ -151,8 +152,7 @@ def test_the_observation_carries_no_privileged_state():
 
 
 def _hold(cfg):
-    lo, hi = actions.pose_limits(cfg)
-    return 2 * (np.zeros(6) - lo) / (hi - lo) - 1
+    return np.zeros(6)  # an action of 0 is the home pose
 
 
 def test_joint_targets_respect_the_panda_velocity_and_acceleration_limits():
