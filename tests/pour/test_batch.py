@@ -136,7 +136,7 @@ def test_a_reset_restarts_the_whole_controller_state():
     env = BatchEnv(1, seed=0, config=cfg)
     act = np.zeros((1, env.act_dim))  # small moves, inside the rate limits: the filter shows
     act[0, :3] = 0.02
-    act[0, 3] = 2 * (0.02 - cfg.pose_tilt_range[0]) / np.ptp(cfg.pose_tilt_range) - 1
+    act[0, 3] = 0.02 / cfg.pose_tilt_range[1]
     first = [env.step(act)[0] for _ in range(cfg.episode_steps)]
     env.reset(0)
     again = [env.step(act)[0] for _ in range(cfg.episode_steps)]

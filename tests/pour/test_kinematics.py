@@ -67,7 +67,9 @@ def test_glass_pose_actions_map_to_the_pose_range_and_are_rate_limited():
 def test_the_tilt_action_tips_the_glass_towards_the_container():
     env = BatchEnv(1, seed=0, config=TaskConfig(episode_seconds=2.0), autoreset=False)
     pos0, mat0 = env.glass_pose()
-    act = np.zeros((1, env.act_dim))  # action 0: the middle of the tilt range, 1.1 rad
+    pose = np.zeros((1, 6))
+    pose[0, 3] = 1.1
+    act = actions.action_from_pose(pose, env.config)
     for _ in range(60):
         env.step(act)
     _, mat = env.glass_pose()

@@ -104,7 +104,7 @@ def test_every_released_sphere_is_accounted_for():
     cfg = TaskConfig(init_tilt=1.5, episode_seconds=3.0)
     env = BatchEnv(2, seed=0, config=cfg, autoreset=False)
     act = np.zeros((2, env.act_dim))
-    act[:, 3] = 0.5  # hold a tilt of ~1.85 rad
+    act[:, 3] = 1.85 / cfg.pose_tilt_range[1]  # hold a tilt of 1.85 rad
     for _ in range(cfg.episode_steps):
         env.step(act)
         s = env.pourer.state
@@ -123,7 +123,8 @@ def test_tipping_back_stops_the_stream():
     act = np.zeros((1, env.act_dim))
     released = []
     for k in range(cfg.episode_steps):
-        act[0, 3] = 0.3 if k < 75 else -1.0  # tip to ~1.55 rad for 1.5 s, then back upright
+        # tip to 1.55 rad for 1.5 s, then back upright
+        act[0, 3] = 1.55 / cfg.pose_tilt_range[1] if k < 75 else 0.0
         env.step(act)
         released.append(int(env.pourer.state.active.sum()))
     back = 75 + int(round(0.3 / env.control_dt))  # 0.3 s after the tip-back starts
