@@ -35,22 +35,22 @@ TRUE_LABEL = {
 #: Parameter ranges (uniform) per behaviour. Units: rad, rad/s, m, Hz, s.
 RANGES: dict[str, dict[str, tuple[float, float]]] = {
     "base_pour": {
-        "omega": (0.6, 0.8),
+        "omega": (0.55, 0.65),
         "tilt": (1.8, 1.9),
         "dx": (0.0, 0.02),
-        "stop": (0.9, 1.0),
+        "stop": (0.55, 0.65),
     },
     "fast_pour": {
-        "omega": (2.0, 2.5),
+        "omega": (0.9, 1.0),
         "tilt": (1.9, 2.0),
         "dx": (0.0, 0.02),
-        "stop": (0.75, 0.85),
+        "stop": (0.5, 0.6),
     },
     "slow_pour": {
-        "omega": (0.3, 0.4),
+        "omega": (0.25, 0.3),
         "tilt": (1.7, 1.8),
         "dx": (0.0, 0.02),
-        "stop": (0.9, 1.0),
+        "stop": (0.72, 0.8),
     },
     "rim_pour": {
         "omega": (0.6, 1.0),
