@@ -2,7 +2,7 @@
 
 * ``glass_pose`` (A = 6, the default): the action is a pose of the glass relative to its home
   pose: an offset of its centre (x, y, z), the tilt towards the container, a turn about the
-  vertical (yaw) and a sideways roll; an action of 0 is the home pose (:func:`pose_from_action`).
+  vertical (yaw) and a sideways roll (:func:`pose_from_action`).
   A first-order filter (``pose_filter_s``) smooths the
   asked-for pose, and the commanded pose follows it at most at
   :attr:`~evorew.pour.config.TaskConfig.pose_speed`, ``pose_turn_rate`` and, tipping back,
@@ -102,21 +102,27 @@ def pose_limits(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def pose_from_action(action: np.ndarray, config: TaskConfig) -> np.ndarray:
-    """The glass pose [N, 6] an action [N, 6] in [-1, 1] asks for: piecewise linear in each
-    component, with 0 the home pose (upright, no offset) and -1 / +1 the ends of
-    :func:`pose_limits`. So a policy that outputs zeros holds the glass still and upright, and
-    exploration noise around it does not tip the glass into a pour."""
+    """The glass pose [N, 6] an action [N, 6] in [-1, 1] asks for: -1 and +1 are the ends of
+    :func:`pose_limits`; 0 is their middle (``TaskConfig.pose_zero = "mid"``: a tilt of 1.1 rad,
+    near the flow threshold) or the home pose (``"home"``: upright, no offset), each component
+    linear on either side of it."""
     lo, hi = pose_limits(config)
+    zero = _zero(config, lo, hi)
     a = np.clip(action, -1.0, 1.0)
-    return np.where(a >= 0, a * hi, -a * lo)
+    return np.where(a >= 0, zero + a * (hi - zero), zero + a * (zero - lo))
 
 
 def action_from_pose(pose: np.ndarray, config: TaskConfig) -> np.ndarray:
     """The action [N, 6] that asks for glass poses ``pose`` [N, 6] (the inverse of
     :func:`pose_from_action`, clipped to the pose range)."""
     lo, hi = pose_limits(config)
+    zero = _zero(config, lo, hi)
     p = np.clip(pose, lo, hi)
-    return np.where(p >= 0, p / hi, -p / lo)
+    return np.where(p >= zero, (p - zero) / (hi - zero), (p - zero) / (zero - lo))
+
+
+def _zero(config: TaskConfig, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    return (lo + hi) / 2 if config.pose_zero == "mid" else np.zeros_like(lo)
 
 
 def initial_command(q: np.ndarray, config: TaskConfig) -> Command:

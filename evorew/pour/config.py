@@ -93,6 +93,12 @@ class TaskConfig:
     pose_tilt_range: tuple[float, float] = (-0.4, 2.6)
     """``glass_pose``: the tilt towards the container at actions -1 and +1, rad (liquid starts
     to flow near 1.2 rad with a full glass)."""
+    pose_zero: str = "mid"
+    """``glass_pose``: what an action of 0 asks for: ``"mid"``, the middle of every range (a
+    tilt of 1.1 rad, near the flow threshold, the usual rescaling of [-1, 1]), or ``"home"``,
+    the home pose (upright). An untrained policy's actions are near 0: from ``"home"`` its
+    exploration never tips the glass far enough to pour and PPO learns nothing in 1.2M steps
+    (BENCHMARKS.md)."""
     pose_turn_range: float = 0.6
     """``glass_pose``: yaw and side roll at an action of +-1, rad."""
     pose_filter_s: float = 0.1
@@ -195,6 +201,10 @@ class TaskConfig:
             f"upright), got {self.pose_tilt_range}",
         )
         need(self.pose_turn_range > 0, "pose_turn_range must be > 0")
+        need(
+            self.pose_zero in ("mid", "home"),
+            f"pose_zero must be 'mid' or 'home', got {self.pose_zero!r}",
+        )
         need(self.pose_filter_s >= 0, "pose_filter_s must be >= 0 (0: no filter)")
         need(
             self.pose_speed > 0 and self.pose_turn_rate > 0 and self.pose_untilt_rate > 0,

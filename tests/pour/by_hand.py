@@ -25,3 +25,12 @@ def place_particles(env: BatchEnv, pos: np.ndarray) -> None:
     state = env.pourer.state
     state.active[0, :k] = True
     state.volume[0] = max(0.0, state.volume[0] - k * env.pourer.model.particle_volume)
+
+
+def tilt_action(tilt: float, config) -> float:
+    """The tilt component of the glass-pose action that asks for ``tilt`` rad, upright else."""
+    from evorew.pour import actions
+
+    pose = np.zeros((1, 6))
+    pose[0, 3] = tilt
+    return float(actions.action_from_pose(pose, config)[0, 3])

@@ -8,7 +8,7 @@ import pytest
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER
-from tests.pour.by_hand import place_particles
+from tests.pour.by_hand import place_particles, tilt_action
 
 SHORT = TaskConfig(n_particles=8, episode_seconds=0.2)
 
@@ -136,7 +136,7 @@ def test_a_reset_restarts_the_whole_controller_state():
     env = BatchEnv(1, seed=0, config=cfg)
     act = np.zeros((1, env.act_dim))  # small moves, inside the rate limits: the filter shows
     act[0, :3] = 0.02
-    act[0, 3] = 0.02 / cfg.pose_tilt_range[1]
+    act[0, 3] = tilt_action(0.02, cfg)
     first = [env.step(act)[0] for _ in range(cfg.episode_steps)]
     env.reset(0)
     again = [env.step(act)[0] for _ in range(cfg.episode_steps)]

@@ -58,10 +58,22 @@ def test_glass_pose_actions_map_to_the_pose_range_and_are_rate_limited():
     for _ in range(400):
         actions.action_to_ctrl(act, cmd, cfg, dt)
     np.testing.assert_allclose(cmd.pose[0], [hi[0], lo[1], 0.0, hi[3], 0.0, 0.0])
-    assert cmd.pose[1, 3] == 0.0, "action 0 is the home pose: upright"
+    assert cmd.pose[1, 3] == pytest.approx((lo[3] + hi[3]) / 2), "action 0 is mid-range"
     np.testing.assert_allclose(
         actions.action_from_pose(actions.pose_from_action(act, cfg), cfg), act, atol=1e-12
     )
+
+
+def test_an_action_of_zero_can_mean_the_home_pose():
+    cfg = TaskConfig(pose_zero="home")
+    act = np.array([[0.0] * 6, [1.0, -1.0, 0.5, -0.5, 0.25, 1.0]])
+    pose = actions.pose_from_action(act, cfg)
+    np.testing.assert_array_equal(pose[0], 0.0)
+    lo, hi = actions.pose_limits(cfg)
+    assert pose[1, 0] == hi[0] and pose[1, 1] == lo[1] and pose[1, 3] == pytest.approx(0.5 * lo[3])
+    np.testing.assert_allclose(actions.action_from_pose(pose, cfg), act, atol=1e-12)
+    with pytest.raises(ValueError, match="pose_zero"):
+        TaskConfig(pose_zero="upright")
 
 
 def test_the_tilt_action_tips_the_glass_towards_the_container():

@@ -10,6 +10,7 @@ from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import GLASS
 from evorew.pour.kinematics import rot_x
+from tests.pour.by_hand import tilt_action
 
 MODEL = liquid.LiquidModel.from_config(TaskConfig())
 
@@ -104,7 +105,7 @@ def test_every_released_sphere_is_accounted_for():
     cfg = TaskConfig(init_tilt=1.5, episode_seconds=3.0)
     env = BatchEnv(2, seed=0, config=cfg, autoreset=False)
     act = np.zeros((2, env.act_dim))
-    act[:, 3] = 1.85 / cfg.pose_tilt_range[1]  # hold a tilt of 1.85 rad
+    act[:, 3] = tilt_action(1.85, cfg)  # hold a tilt of 1.85 rad
     for _ in range(cfg.episode_steps):
         env.step(act)
         s = env.pourer.state
@@ -124,7 +125,7 @@ def test_tipping_back_stops_the_stream():
     released = []
     for k in range(cfg.episode_steps):
         # tip to 1.55 rad for 1.5 s, then back upright
-        act[0, 3] = 1.55 / cfg.pose_tilt_range[1] if k < 75 else 0.0
+        act[0, 3] = tilt_action(1.55 if k < 75 else 0.0, cfg)
         env.step(act)
         released.append(int(env.pourer.state.active.sum()))
     back = 75 + int(round(0.3 / env.control_dt))  # 0.3 s after the tip-back starts
