@@ -1,11 +1,22 @@
-"""Does w_t set the time preference? Train w_t = 1 s and w_t = 7 s (w_e at its baseline), two
-seeds each, from scratch in one lockstep population, and report each policy's time to target.
+"""Does PPO follow the reward's optimum? Train w_t = 1, 4, 7 s (baseline w_e) and w_e = 0, 1
+(baseline w_t), two seeds each, in one lockstep population, and report what each policy does.
 
-Per policy: median time to target and stream over 10 deterministic evaluation episodes (seed
-12345), container x target and the rubric's verdicts; then the ratio of the w_t = 7 s policies'
-mean time to target to the w_t = 1 s ones' (the controlled-pour issue aims for >= 1.3).
+Per policy, over 10 deterministic randomised evaluation episodes (seed 12345): the episodes
+that achieve the rubric, median time to target, median stream (first particle out to the
+target in the container), median container fill, mean effort per episode and the mean glass
+height and reach over the closing second (where a policy parks the glass after the pour). Then
+the checks of the task "Make the weights matter":
 
-    python benchmarks/time_preference.py [--w-t 1,7] [--seeds 0,1] [--steps N] [--set KEY=VALUE]
+* every policy meets the rubric in >= 8 of 10 episodes;
+* median stream at w_t = 7 >= 1.5 x that at w_t = 1, and time to target ordered 1 < 4 < 7 on
+  every seed;
+* w_e = 0 against w_e = 1: effort differs >= 2x, or the motion differs (the parked glass).
+
+``--init-from`` fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of
+training from scratch, at ``--steps`` env steps each.
+
+    python benchmarks/time_preference.py [--w-t 1,4,7] [--w-e 0,1] [--seeds 0,1] [--steps N]
+        [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
 """
 
 from __future__ import annotations
@@ -13,6 +24,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -21,16 +33,37 @@ from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
+from evorew.ppo.checkpoint import Checkpoint
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.ppo.train import train_population
 from evorew.reward import RewardWeights
 
+EVAL_SEED = 12345
+
+
+def summarise(records) -> dict:
+    """The figures reported per policy, from its evaluation records."""
+    rows = [checks(r) for r in records]
+    last = [r.time >= r.time[-1] - 1.0 for r in records]
+    ee = np.array([r.ee_pos[m].mean(0) for r, m in zip(records, last)])
+    return {
+        "achieved": int(sum(r["achieved"] for r in rows)),
+        "ttt": float(np.nanmedian([r["time_to_target"] for r in rows])),
+        "stream": float(np.nanmedian([r["stream_s"] for r in rows])),
+        "fill": float(np.median([r["container_x"] for r in rows])),
+        "effort": float(np.mean([r.effort.sum() for r in records])),
+        "park_x": float(ee[:, 0].mean()),
+        "park_z": float(ee[:, 2].mean()),
+    }
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--w-t", default="1,7")
+    ap.add_argument("--w-t", default="1,4,7")
+    ap.add_argument("--w-e", default="0,1")
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--steps", type=int, default=POUR_BASELINE.total_env_steps)
+    ap.add_argument("--init-from", default=None, help="fine-tune every member from this policy")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
@@ -39,17 +72,24 @@ def main() -> None:
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
     cfg = from_dict(PPOConfig, apply_overrides(to_dict(cfg), args.set))
     base = RewardWeights()
-    w_ts = [float(v) for v in args.w_t.split(",")]
     seeds = [int(v) for v in args.seeds.split(",")]
-    members = [(w, s) for w in w_ts for s in seeds]
-    weights = np.array([RewardWeights(base.w_a, w, base.w_e).as_array() for w, _ in members])
-    print(f"task {task}\nppo {cfg}\nmembers (w_t, seed) {members}", flush=True)
+    pairs = [(float(w), base.w_e) for w in args.w_t.split(",")]
+    pairs += [(base.w_t, float(w)) for w in args.w_e.split(",") if args.w_e]
+    pairs = list(dict.fromkeys(pairs))
+    members = [(wt, we, s) for wt, we in pairs for s in seeds]
+    weights = np.array([RewardWeights(base.w_a, wt, we).as_array() for wt, we, _ in members])
+    init = None
+    if args.init_from:
+        ck = Checkpoint.load(Path(args.init_from))
+        init = [ck] * len(members)
+    print(f"task {task}\nppo {cfg}\nmembers (w_t, w_e, seed) {members}", flush=True)
     t0 = time.perf_counter()
     res = train_population(
         lambda n, s: BatchEnv(n, s, task, threads=args.threads),
         weights,
-        [s for _, s in members],
+        [s for _, _, s in members],
         cfg,
+        init=init,
         progress=False,
     )
     print(
@@ -57,19 +97,40 @@ def main() -> None:
         f"{time.perf_counter() - t0:.0f} s",
         flush=True,
     )
-    print("  w_t | seed | median time to target s | median stream s | container x | achieved")
-    by_wt: dict[float, list[float]] = {}
-    for (w, s), ck in zip(members, res.checkpoints):
-        rows = [checks(r) for r in evaluate(ck.policy(), 10, 12345, task, f"policy:wt{w}")]
-        ttt = np.nanmedian([r["time_to_target"] for r in rows])
-        stream = np.nanmedian([r["stream_s"] for r in rows])
-        cx = np.median([r["container_x"] for r in rows])
-        ok = sum(r["achieved"] for r in rows)
-        by_wt.setdefault(w, []).append(ttt)
-        print(f"{w:5.1f} | {s:4d} | {ttt:23.2f} | {stream:15.2f} | {cx:11.2f} | {ok}/10")
-    lo, hi = min(by_wt), max(by_wt)
-    ratio = np.nanmean(by_wt[hi]) / np.nanmean(by_wt[lo])
-    print(f"time to target, w_t = {hi} s over w_t = {lo} s: {ratio:.2f} x (aim >= 1.3)")
+    print(
+        "  w_t |  w_e | seed | achieved | time to target s | stream s | fill x | effort | "
+        "parked x, z m"
+    )
+    out = {}
+    for (wt, we, s), ck in zip(members, res.checkpoints):
+        recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")
+        r = out[(wt, we, s)] = summarise(recs)
+        print(
+            f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
+            f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | "
+            f"{r['park_x']:+.3f}, {r['park_z']:+.3f}"
+        )
+    w_ts = sorted({wt for wt, _ in pairs if _ == base.w_e})
+    lo, hi = w_ts[0], w_ts[-1]
+    stream = {w: np.nanmedian([out[(w, base.w_e, s)]["stream"] for s in seeds]) for w in w_ts}
+    print(f"\nmedian stream, w_t = {hi} over w_t = {lo}: {stream[hi] / stream[lo]:.2f} x (>= 1.5)")
+    for s in seeds:
+        ttt = [out[(w, base.w_e, s)]["ttt"] for w in w_ts]
+        print(
+            f"seed {s}: time to target by w_t {w_ts}: {np.round(ttt, 2)} "
+            f"ordered: {bool(np.all(np.diff(ttt) > 0))}"
+        )
+    print(f"rubric >= 8/10: {all(r['achieved'] >= 8 for r in out.values())}")
+    w_es = sorted({we for wt, we in pairs if wt == base.w_t})
+    if len(w_es) >= 2:
+        e0, e1 = w_es[0], w_es[-1]
+        for s in seeds:
+            a, b = out[(base.w_t, e0, s)], out[(base.w_t, e1, s)]
+            print(
+                f"seed {s}: effort w_e={e0}: {a['effort']:.2f}, w_e={e1}: {b['effort']:.2f} "
+                f"({a['effort'] / max(b['effort'], 1e-9):.2f} x); parked glass moved "
+                f"{np.hypot(a['park_x'] - b['park_x'], a['park_z'] - b['park_z']) * 100:.1f} cm"
+            )
 
 
 if __name__ == "__main__":
