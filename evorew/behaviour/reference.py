@@ -33,12 +33,13 @@ import numpy as np
 import pandas as pd
 
 from evorew.behaviour.speed import SpeedReference
-from evorew.io import atomic_write_bytes
+from evorew.io import atomic_write_bytes, check_header
 
 #: The shipped baseline policy (a PPO checkpoint) and its stored time to target next to it.
 SHIPPED_POLICY = Path(__file__).resolve().parents[2] / "assets" / "baseline_pour.npz"
 REFERENCE_KIND = "evorew.SpeedReference"
 REFERENCE_VERSION = 1
+_REMEASURE = "re-measure it (python -m evorew.behaviour.reference)"
 #: Evaluation of the measurement: the search's default evaluation episodes and seed.
 MEASURE_EPISODES, MEASURE_SEED = 10, 12345
 #: Task fields that must match for the shipped measurement to apply to a run: what shapes the
@@ -101,8 +102,10 @@ def load_shipped(
         data = json.loads(path.read_text())
     except (OSError, ValueError) as e:
         return None, f"{path.name} is unreadable ({e})"
-    if data.get("kind") != REFERENCE_KIND or data.get("version") != REFERENCE_VERSION:
-        return None, f"{path.name} is not a version-{REFERENCE_VERSION} {REFERENCE_KIND}"
+    try:
+        check_header(data, REFERENCE_KIND, REFERENCE_VERSION, path.name, ValueError, _REMEASURE)
+    except ValueError as e:
+        return None, str(e)
     if not policy.is_file():
         return None, f"{policy.name} is missing"
     if data.get("policy_sha256") != _sha256(policy):

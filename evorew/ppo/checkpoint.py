@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from evorew.io import load_npz, save_npz
+from evorew.io import check_header, load_npz, save_npz
 from evorew.ppo import networks
 from evorew.ppo.config import PPOConfig
 from evorew.ppo.learner import make_optimizer
@@ -135,14 +135,9 @@ class Checkpoint:
         header, arrays = load_npz(
             path, CheckpointError, "checkpoint", "retrain or restore it from a copy"
         )
-        if not isinstance(header, dict) or header.get("kind") != FORMAT_KIND:
-            kind = header.get("kind") if isinstance(header, dict) else None
-            raise CheckpointError(f"{path} holds {kind!r}, not an {FORMAT_KIND}")
-        if header.get("version") != FORMAT_VERSION:
-            raise CheckpointError(
-                f"{path} is checkpoint format version {header.get('version')}; this evorew "
-                f"reads version {FORMAT_VERSION}. Retrain with this version."
-            )
+        check_header(
+            header, FORMAT_KIND, FORMAT_VERSION, path, CheckpointError, "retrain with this version"
+        )
         try:
             cfg = PPOConfig.from_dict(header["config"])
             o_dim, a_dim = int(header["obs_dim"]), int(header["act_dim"])

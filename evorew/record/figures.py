@@ -7,7 +7,6 @@ Every ``*_figure`` function is pure: it builds and returns a :class:`matplotlib.
 from __future__ import annotations
 
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from evorew.io import atomic_write
 from evorew.pour.episode import EpisodeRecord
 
 matplotlib.use("Agg")
@@ -37,20 +37,13 @@ def save_figure(
 ) -> list[Path]:
     """Save ``fig`` as ``<stem>.<fmt>`` for each format, atomically; returns the paths."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    out = []
-    for fmt in formats:
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                fig.savefig(f, format=fmt, dpi=dpi)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        out.append(path)
-    return out
+    return [
+        atomic_write(
+            stem.with_name(f"{stem.name}.{fmt}"),
+            lambda f, fmt=fmt: fig.savefig(f, format=fmt, dpi=dpi),
+        )
+        for fmt in formats
+    ]
 
 
 def normal_pdf(x: np.ndarray, mu: float, sigma: float) -> np.ndarray:

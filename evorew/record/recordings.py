@@ -2,10 +2,11 @@
 
 One file per candidate, ``candidate_<id>.rrd`` (its info text, training curves and evaluation
 episodes), plus ``overview.rrd`` (the weight -> skill map and the candidate table). Why per
-candidate: a realistic episode (T=500, P=32, L=10) costs about 0.3 MB at the default particle
-stride (notes/record_sizes.md), so a 10-episode candidate is ~3 MB and a 75-candidate run
-~230 MB in all; per-candidate files let a reviewer open one policy in a second instead of
-loading the whole run, and are rewritten independently.
+candidate: an episode of T=500 steps, P=32 particles and L=10 links costs about 0.3 MB at the
+default particle stride (BENCHMARKS.md, "Rerun recordings"), so a 10-episode candidate is
+~3 MB and a paper run of 75 candidates ~230 MB in all; per-candidate files let a reviewer
+open one policy in a second instead of loading the whole run, and are rewritten
+independently.
 
 Each file is its own recording, named in the viewer ``<run> · <candidate> · <label>`` (and
 ``<run> · overview``). A candidate's recording has the application id ``evorew/<candidate>``:
@@ -25,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import rerun as rr
 
+from evorew.io import atomic_write_path
 from evorew.pour.episode import EpisodeRecord
 from evorew.record.rerun_log import (
     PARTICLE_STRIDE,
@@ -72,24 +74,19 @@ def _save(
     name: str = "",
     app_id: str = APPLICATION_ID,
 ) -> Path:
-    """Log ``fill(rec)`` into a new recording saved to ``path`` atomically (temp + rename);
-    ``name`` is the recording's name shown by the viewer."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    rec = rr.RecordingStream(app_id, recording_id=rid, send_properties=False)
-    try:
+    """Log ``fill(rec)`` into a new recording saved to ``path`` atomically
+    (:func:`evorew.io.atomic_write_path`); ``name`` is the recording's name shown by the viewer."""
+
+    def write(tmp: Path) -> None:
+        rec = rr.RecordingStream(app_id, recording_id=rid, send_properties=False)
         rec.save(tmp, default_blueprint=bp)
         if name:
             rec.send_recording_name(name)
         fill(rec)
         rec.flush()
         rec.disconnect()
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+    return atomic_write_path(path, write)
 
 
 def _candidate_row(run: RunData, candidate: str) -> dict:
