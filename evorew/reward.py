@@ -26,12 +26,16 @@ batched trainer, the evaluator and tests share this one definition.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 #: Names of the reward terms, in the order they are stacked in term arrays.
 TERMS = ("accuracy", "time", "effort")
+#: Names of the reward weights, in the order of :meth:`RewardWeights.as_array` (also the
+#: weight columns of a run's candidates table and the keys of a skill card's weights).
+WEIGHT_NAMES = ("w_a", "w_t", "w_e")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,6 +70,18 @@ class RewardWeights:
     def from_array(cls, a: Any) -> RewardWeights:
         a = np.asarray(a, dtype=np.float64).reshape(3)
         return cls(float(a[0]), float(a[1]), float(a[2]))
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, Any]) -> RewardWeights:
+        """The weights of a table row or dict that has the :data:`WEIGHT_NAMES` keys."""
+        missing = [k for k in WEIGHT_NAMES if k not in row]
+        if missing:
+            raise KeyError(f"reward weights need {list(WEIGHT_NAMES)}; missing {missing}")
+        return cls(*(float(row[k]) for k in WEIGHT_NAMES))
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        """(w_a, w_t, w_e) as Python floats."""
+        return (self.w_a, self.w_t, self.w_e)
 
     def to_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)

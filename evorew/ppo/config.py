@@ -159,6 +159,16 @@ class PPOConfig:
         """Updates in a run: ``total_env_steps // (E * T)``."""
         return self.total_env_steps // self.batch_size
 
+    def scaled(self, fraction: float) -> PPOConfig:
+        """This config with the training budget scaled by ``fraction`` in (0, 1] (a fine-tune
+        trains a share of it): ``total_env_steps`` rounded, and at least one update."""
+        if not 0 < fraction <= 1:
+            raise ValueError(f"a training budget fraction must be in (0, 1], got {fraction}")
+        if fraction == 1:
+            return self
+        steps = max(self.batch_size, int(round(self.total_env_steps * fraction)))
+        return dataclasses.replace(self, total_env_steps=steps)
+
     def architecture(self) -> dict[str, Any]:
         """The fields in :data:`ARCHITECTURE_FIELDS` (what a checkpoint must agree on)."""
         return {k: getattr(self, k) for k in ARCHITECTURE_FIELDS}

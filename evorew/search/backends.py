@@ -81,11 +81,7 @@ class PPOBackend:
         from evorew.pour.batch import BatchEnv
         from evorew.ppo.train import LOSS_KEYS, train_population
 
-        ppo = settings.ppo
-        frac = jobs[0].train_fraction
-        if frac < 1:
-            steps = max(ppo.batch_size, int(round(ppo.total_env_steps * frac)))
-            ppo = dataclasses.replace(ppo, total_env_steps=steps)
+        ppo = settings.ppo.scaled(jobs[0].train_fraction)
         init = [None if j.init is None else _load_checkpoint(j.init) for j in jobs]
         task, threads = settings.task, getattr(settings, "physics_threads", 1)
         result = train_population(

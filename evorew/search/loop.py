@@ -20,6 +20,7 @@ from typing import Any
 import pandas as pd
 
 from evorew.config import from_dict, to_dict
+from evorew.reward import RewardWeights
 from evorew.search.config import BudgetConfig, SearchConfig
 from evorew.search.executors import (
     CandidateJob,
@@ -92,7 +93,7 @@ def _job(store: RunStore, cid: str, row: pd.Series, config: SearchConfig) -> Can
         init = Path(config.init_from).read_bytes()  # checked by resolve_init_from
     return CandidateJob(
         cid,
-        (float(row["w_a"]), float(row["w_t"]), float(row["w_e"])),
+        RewardWeights.from_row(row).as_tuple(),
         int(row["seed"]),
         init,
         fraction,
@@ -136,9 +137,7 @@ def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
 
 def _chunk_updates(config: SearchConfig, jobs: list[CandidateJob]) -> int:
     """PPO updates a chunk of ``jobs`` trains for (fine-tuning trains a fraction)."""
-    ppo = config.ppo
-    steps = max(ppo.batch_size, int(round(ppo.total_env_steps * jobs[0].train_fraction)))
-    return steps // ppo.batch_size
+    return config.ppo.scaled(jobs[0].train_fraction).num_updates
 
 
 def run_candidates(

@@ -23,7 +23,9 @@ import os
 from pathlib import Path
 from typing import Any
 
+from evorew.io import check_header
 from evorew.pour.config import TaskConfig
+from evorew.reward import WEIGHT_NAMES
 from evorew.skills.catalog import SkillError
 from evorew.versions import library_versions
 
@@ -59,17 +61,13 @@ def validate_card(card: Any, where: str = "card") -> dict[str, Any]:
     :class:`SkillError` naming every missing or mistyped field."""
     if not isinstance(card, dict):
         raise SkillError(f"{where} is not a JSON object")
-    if card.get("format") != FORMAT:
-        raise SkillError(f"{where} is not an evorew skill card (format {card.get('format')!r})")
-    if card.get("version") != VERSION:
-        raise SkillError(
-            f"{where} is skill card version {card.get('version')}; this evorew reads "
-            f"version {VERSION}: re-export the skill with this evorew"
-        )
+    check_header(
+        card, FORMAT, VERSION, where, SkillError, "re-export the skill with this evorew", "format"
+    )
     bad = [k for k, t in REQUIRED.items() if not isinstance(card.get(k), t)]
     bad += [f"provenance.{k}" for k in PROVENANCE if k not in card.get("provenance", {})]
     bad += [f"files.{k}" for k in FILES if k not in card.get("files", {})]
-    bad += [f"weights.{k}" for k in ("w_a", "w_t", "w_e") if k not in card.get("weights", {})]
+    bad += [f"weights.{k}" for k in WEIGHT_NAMES if k not in card.get("weights", {})]
     if bad:
         raise SkillError(f"{where} lacks or mistypes {', '.join(bad)}; re-export the skill")
     return card

@@ -40,3 +40,15 @@ def test_derived_sizes_and_dict_round_trip():
     assert PPOConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="unknown"):
         PPOConfig.from_dict({"learning_rate": 1.0})
+
+
+def test_scaled_budget_keeps_at_least_one_update():
+    cfg = PPOConfig(total_env_steps=10_000)
+    assert cfg.scaled(1.0) is cfg
+    quarter = cfg.scaled(0.25)
+    assert quarter.total_env_steps == 2_500 and quarter.rollout_steps == cfg.rollout_steps
+    tiny = cfg.scaled(1e-6)
+    assert tiny.total_env_steps == cfg.batch_size and tiny.num_updates == 1
+    for bad in (0.0, -0.5, 1.5):
+        with pytest.raises(ValueError, match="fraction"):
+            cfg.scaled(bad)

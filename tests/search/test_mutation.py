@@ -91,3 +91,17 @@ def test_z_from_quantiles():
     )
     with pytest.raises(ValueError):
         z_from_quantiles((0.0,))
+
+
+def test_weights_from_a_table_row_in_the_named_order():
+    from evorew.reward import WEIGHT_NAMES
+
+    row = {"w_e": 0.25, "w_t": 3.0, "w_a": 10.0, "seed": 4}
+    w = RewardWeights.from_row(row)
+    assert w == RewardWeights(10.0, 3.0, 0.25) and w.as_tuple() == (10.0, 3.0, 0.25)
+    assert tuple(w.to_dict()) == WEIGHT_NAMES
+    assert list(w.as_array()) == [w.to_dict()[k] for k in WEIGHT_NAMES]
+    with pytest.raises(KeyError, match="missing \\['w_a'\\]"):
+        RewardWeights.from_row({"w_t": 1.0, "w_e": 0.0})
+    with pytest.raises(ValueError, match="w_t must be > 0"):
+        RewardWeights.from_row({"w_a": 1.0, "w_t": 0.0, "w_e": 0.0})
