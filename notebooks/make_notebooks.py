@@ -130,7 +130,7 @@ GRID = [
 The paper mutates the time weight w_t and the effort weight w_e on a Gaussian 5 x 5 grid,
 trains PPO under each configuration and labels the resulting policies. Here: a 2 x 2 grid with
 a tiny budget (`evorew.search.loop.run_grid`), automatic labels
-(`evorew.behaviour.cli.label_run`) and the weight -> skill map (`evorew.record.figures`).
+(`evorew.pipeline.label_run`) and the weight -> skill map (`evorew.record.figures`).
 `paper_repro/run.py --profile paper` runs the full experiment.""",
     ),
     (
@@ -166,7 +166,8 @@ store.candidates()[["candidate", "w_t", "w_e", "status", "poured_mean", "spilled
     ("md", "## Label every policy from its evaluation episodes"),
     (
         "code",
-        """from evorew.behaviour.cli import label_run, summary
+        """from evorew.behaviour.labelling import summary
+from evorew.pipeline import label_run
 
 candidates, episodes, model = label_run(run_dir)
 print(summary(candidates, episodes))
@@ -239,7 +240,8 @@ for _, row in children.iterrows():
     ("md", "## What it found: labels and the skill archive"),
     (
         "code",
-        """from evorew.behaviour.cli import label_run, summary
+        """from evorew.behaviour.labelling import summary
+from evorew.pipeline import label_run
 from evorew.record import figures
 
 candidates, episodes, _ = label_run(run_dir)

@@ -177,7 +177,7 @@ def export(run: Path, out: Path, command: str, wall_s: float | None) -> dict:
 
 def _episodes(run: Path) -> pd.DataFrame:
     """Episode features (with the rubric's columns) joined with the episode labels."""
-    from evorew.behaviour.cli import run_features
+    from evorew.pipeline import run_features
 
     _, feats, _ = run_features(run)
     labels_path = run / "labels.parquet"

@@ -9,12 +9,13 @@ Profiles (``paper_repro/profiles/<name>.toml``, :class:`evorew.search.config.Sea
 * ``quick``: all 25 configurations, 1 seed, a reduced budget;
 * ``paper``: 25 configurations x 3 seeds x 10 evaluation episodes, 1,200,000 env steps each.
 
-The run goes grid -> labels -> rerun recordings -> report (:func:`evorew.demo.run_pipeline`). If
-``OUT/run.json`` exists the run is resumed (run the same command again): finished candidates
-are kept, and only ``budget.*`` and where the run executes (``--executor``, ``--address``) may
-differ from the saved config. It ends by printing the comparison with the paper (class counts
-against 16 / 4 / 5 of 25, fast vs slow time to target against ~5.5 s / ~7.5 s, where the
-weight -> skill map is), which is also in ``OUT/report/report.md``.
+The run goes grid -> labels -> rerun recordings -> report
+(:func:`evorew.pipeline.run_pipeline`). If ``OUT/run.json`` exists the run is resumed (run the
+same command again): finished candidates are kept, and only ``budget.*`` and where the run
+executes (``--executor``, ``--address``) may differ from the saved config. It ends by printing
+the comparison with the paper (class counts against 16 / 4 / 5 of 25, fast vs slow time to
+target against ~5.5 s / ~7.5 s, where the weight -> skill map is), which is also in
+``OUT/report/report.md``.
 """
 
 from __future__ import annotations
@@ -132,7 +133,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from evorew.demo import renderable, run_pipeline
+    from evorew.pipeline import renderable, run_pipeline
     from evorew.search.store import StoreError
 
     args = parse_args(argv)

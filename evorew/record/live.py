@@ -30,9 +30,13 @@ from evorew.pour.episode import EpisodeRecord
 from evorew.record.layout import blueprint, candidate_path
 from evorew.record.recordings import APPLICATION_ID
 from evorew.record.rerun_log import log_candidate, log_episode, log_run_overview, log_training
-
-LOCALHOST = "127.0.0.1"
-DEFAULT_PORT = 9876
+from evorew.record.viewer import (
+    DEFAULT_PORT,
+    LOCALHOST,
+    viewer_command,
+    viewer_env,
+    wait_for_port,
+)
 
 
 def grpc_url(address: str) -> str:
@@ -78,8 +82,6 @@ class LiveStream:
             return cls(run_dir, grpc_url(connect))
         if not viewer:
             return None
-        from evorew.record.cli import viewer_command, viewer_env, wait_for_port
-
         cmd = viewer_command([], port=DEFAULT_PORT, live=True)
         proc = subprocess.Popen(cmd, env=viewer_env())
         if not wait_for_port(DEFAULT_PORT, proc, timeout_s=20):

@@ -19,9 +19,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from evorew.io import atomic_write_bytes
 from evorew.pour.episode import EpisodeRecord
 from evorew.record import figures
-from evorew.record.run_data import RunData, atomic_write_bytes, load_run
+from evorew.record.run_data import RunData, load_run
 
 #: The paper's label counts out of 25 trained configurations.
 PAPER_COUNTS = {"original": 16, "other": 4, "none": 5}
@@ -139,10 +140,8 @@ def paper_comparison(candidates: pd.DataFrame, weight_map: str | None = None) ->
 def speed_reference(run: RunData) -> str:
     """The line saying what the run's fast / base / slow pours were measured against, from
     ``RUN/labels.json`` (written by ``evorew label``)."""
-    path = run.path / "labels.json"
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, ValueError):
+    data = run.label_rule()
+    if data is None:
         return "Speed reference: unknown (no readable labels.json; run `evorew label RUN`)."
     notes = "; ".join(data.get("reference_notes") or [])
     return f"Speed reference (fast / base / slow): {data.get('speed_rule', '?')}." + (
@@ -191,17 +190,11 @@ def _skill_examples(run: RunData, limit: int) -> list[tuple[str, str, EpisodeRec
 def library_entries(run: RunData) -> dict[str, list[Path]]:
     """candidate id -> the skill library folders it was exported to (``RUN/skills.json``,
     written by ``evorew skills export``); {} when none was exported or the file is unreadable."""
-    try:
-        links = json.loads((run.path / "skills.json").read_text())
-        libs = links["libraries"]
-        return {
-            cid: [
-                Path(lib) / sid for lib, ids in libs.items() for c, sid in ids.items() if c == cid
-            ]
-            for cid in {c for ids in libs.values() for c in ids}
-        }
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
-        return {}
+    libs = run.skill_links()
+    return {
+        cid: [Path(lib) / sid for lib, ids in libs.items() for c, sid in ids.items() if c == cid]
+        for cid in {c for ids in libs.values() for c in ids}
+    }
 
 
 def _entry_links(entries: list[Path], report_dir: Path) -> str:
@@ -230,77 +223,13 @@ def write_report(
     """
     run = load_run(run_dir)
     out = run.path / "report"
-    fig_dir = out / "figures"
-    cands = run.candidates
-    md: list[str] = [f"# evorew run report: {run.path.name}", ""]
-    md += [
-        f"- mode: {run.config.get('mode', '?')}",
-        f"- created: {run.config.get('created', '?')}",
-        f"- candidates: {len(cands)}",
-    ]
-    if "status" in cands:
-        md.append(
-            "- status: " + ", ".join(f"{k} {v}" for k, v in cands["status"].value_counts().items())
-        )
-    md += ["", "## Labels against the paper", ""]
-    if "label_class" not in cands or not cands["label_class"].isin(list(PAPER_COUNTS)).any():
-        md += ["_No candidate is labelled yet: run `evorew label RUN`, then this report._", ""]
-    has_map = "w_e" in cands and "w_t" in cands
-    md += [paper_comparison(cands, f"figures/{WEIGHT_MAP}.png" if has_map else None), ""]
-    md += [speed_reference(run), ""]
-    md += ["## Timing", ""]
-    timing = [
-        {
-            "phase": k,
-            "total [s]": float(cands[c].sum()),
-            "mean per candidate [s]": float(cands[c].mean()),
-        }
-        for k, c in (("train", "train_seconds"), ("eval", "eval_seconds"))
-        if c in cands
-    ]
-    md += [markdown_table(pd.DataFrame(timing)) if timing else "no timing columns", ""]
-    md += ["## Figures", ""]
-    sampling = sampling_inputs(run)
-    if sampling is not None:
-        fig = figures.gaussian_sampling_figure(*sampling)
-        png = figures.save_figure(fig, fig_dir / "gaussian_sampling", dpi=DPI)[0]
-        md += ["### Gaussian sampling of the reward weights", "", _image_md(png, "sampling"), ""]
-    if has_map:
-        png = figures.save_figure(
-            figures.weight_skill_map_figure(cands), fig_dir / WEIGHT_MAP, dpi=DPI
-        )[0]
-        md += ["### Weight -> skill map", "", _image_md(png, "weight map"), ""]
     library = library_entries(run)
-    for label, cid, rec in _skill_examples(run, max_skills):
-        board = storyboard(rec) if storyboard is not None else None
-        fig = figures.skill_figure(rec, f"{label} ({cid}, episode 0)", board)
-        stem = "skill_" + "".join(ch if ch.isalnum() else "_" for ch in label)
-        png = figures.save_figure(fig, fig_dir / stem, dpi=DPI)[0]
-        md += [f"### Skill: {label}", "", _image_md(png, label), ""]
-        if cid in library:
-            md += [f"Library entry of {cid}: {_entry_links(library[cid], out)}", ""]
-    md += ["## Skill library", ""]
-    if library:
-        labels = cands.set_index("candidate")["label"] if "label" in cands else pd.Series()
-        md += [
-            f"- **{_fmt(labels.get(cid, ''))}** ({cid}): {_entry_links(entries, out)}"
-            for cid, entries in sorted(library.items())
-        ]
-    else:
-        md.append(
-            f"_No skill exported yet: `evorew skills export {run.path} --out DIR` writes the "
-            "library (checkpoint, card, storyboard, video and recording per skill)._"
-        )
-    md.append("")
-    cols = [c for c in TABLE_COLUMNS if c in cands]
-    md += ["## Candidates", "", markdown_table(cands[cols]), ""]
-    if "label_explanation" in cands:
-        md += ["### Label explanations", ""]
-        md += [
-            f"- **{r.candidate}** ({_fmt(r.label)}): {_fmt(r.label_explanation)}"
-            for r in cands.itertuples()
-        ]
-        md.append("")
+    md = _overview(run)
+    md += _labels_section(run)
+    md += _timing_section(run.candidates)
+    md += _figures_section(run, out / "figures", storyboard, max_skills, library)
+    md += _library_section(run, library, out)
+    md += _candidates_section(run.candidates)
     md += [
         "## Configuration (run.json)",
         "",
@@ -313,6 +242,118 @@ def write_report(
     path = atomic_write_bytes(out / "report.md", text.encode())
     atomic_write_bytes(out / "report.html", markdown_to_html(text, run.path.name).encode())
     return path
+
+
+def _overview(run: RunData) -> list[str]:
+    """The report's title and what the run is: mode, creation time, candidates by status."""
+    cands = run.candidates
+    md = [
+        f"# evorew run report: {run.path.name}",
+        "",
+        f"- mode: {run.config.get('mode', '?')}",
+        f"- created: {run.config.get('created', '?')}",
+        f"- candidates: {len(cands)}",
+    ]
+    if "status" in cands:
+        counts = cands["status"].value_counts().items()
+        md.append("- status: " + ", ".join(f"{k} {v}" for k, v in counts))
+    return md + [""]
+
+
+def _has_weight_map(cands: pd.DataFrame) -> bool:
+    return "w_e" in cands and "w_t" in cands
+
+
+def _labels_section(run: RunData) -> list[str]:
+    """The label classes and pour speeds against the paper's, and the speed reference."""
+    cands = run.candidates
+    md = ["## Labels against the paper", ""]
+    if "label_class" not in cands or not cands["label_class"].isin(list(PAPER_COUNTS)).any():
+        md += ["_No candidate is labelled yet: run `evorew label RUN`, then this report._", ""]
+    weight_map = f"figures/{WEIGHT_MAP}.png" if _has_weight_map(cands) else None
+    return md + [paper_comparison(cands, weight_map), "", speed_reference(run), ""]
+
+
+def _timing_section(cands: pd.DataFrame) -> list[str]:
+    """Total and mean training and evaluation seconds."""
+    timing = [
+        {
+            "phase": k,
+            "total [s]": float(cands[c].sum()),
+            "mean per candidate [s]": float(cands[c].mean()),
+        }
+        for k, c in (("train", "train_seconds"), ("eval", "eval_seconds"))
+        if c in cands
+    ]
+    return [
+        "## Timing",
+        "",
+        markdown_table(pd.DataFrame(timing)) if timing else "no timing columns",
+        "",
+    ]
+
+
+def _figures_section(
+    run: RunData,
+    fig_dir: Path,
+    storyboard: Storyboard | None,
+    max_skills: int,
+    library: dict[str, list[Path]],
+) -> list[str]:
+    """The paper's figures (written to ``fig_dir`` as PNG and PDF, embedded as PNG): the
+    Gaussian sampling of the weights, the weight -> skill map and one figure per skill."""
+    cands = run.candidates
+    md = ["## Figures", ""]
+    sampling = sampling_inputs(run)
+    if sampling is not None:
+        fig = figures.gaussian_sampling_figure(*sampling)
+        png = figures.save_figure(fig, fig_dir / "gaussian_sampling", dpi=DPI)[0]
+        md += ["### Gaussian sampling of the reward weights", "", _image_md(png, "sampling"), ""]
+    if _has_weight_map(cands):
+        fig = figures.weight_skill_map_figure(cands)
+        png = figures.save_figure(fig, fig_dir / WEIGHT_MAP, dpi=DPI)[0]
+        md += ["### Weight -> skill map", "", _image_md(png, "weight map"), ""]
+    for label, cid, rec in _skill_examples(run, max_skills):
+        board = storyboard(rec) if storyboard is not None else None
+        fig = figures.skill_figure(rec, f"{label} ({cid}, episode 0)", board)
+        stem = "skill_" + "".join(ch if ch.isalnum() else "_" for ch in label)
+        png = figures.save_figure(fig, fig_dir / stem, dpi=DPI)[0]
+        md += [f"### Skill: {label}", "", _image_md(png, label), ""]
+        if cid in library:
+            md += [f"Library entry of {cid}: {_entry_links(library[cid], fig_dir.parent)}", ""]
+    return md
+
+
+def _library_section(run: RunData, library: dict[str, list[Path]], out: Path) -> list[str]:
+    """Links to the skill library entries exported from the run, or how to export them."""
+    cands = run.candidates
+    md = ["## Skill library", ""]
+    if library:
+        labels = cands.set_index("candidate")["label"] if "label" in cands else pd.Series()
+        md += [
+            f"- **{_fmt(labels.get(cid, ''))}** ({cid}): {_entry_links(entries, out)}"
+            for cid, entries in sorted(library.items())
+        ]
+    else:
+        md.append(
+            f"_No skill exported yet: `evorew skills export {run.path} --out DIR` writes the "
+            "library (checkpoint, card, storyboard, video and recording per skill)._"
+        )
+    return md + [""]
+
+
+def _candidates_section(cands: pd.DataFrame) -> list[str]:
+    """The candidates table and every label's explanation."""
+    cols = [c for c in TABLE_COLUMNS if c in cands]
+    md = ["## Candidates", "", markdown_table(cands[cols]), ""]
+    if "label_explanation" in cands:
+        md += ["### Label explanations", ""]
+        md += [
+            f"- **{r.candidate}** ({_fmt(r.label)}): {_fmt(r.label_explanation)}"
+            for r in cands.itertuples()
+        ]
+        md.append("")
+    return md
 
 
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)\s]+)\)")

@@ -16,9 +16,7 @@ milliseconds per episode. Only viewer processes send analytics; logging to a fil
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterable, Mapping
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -34,14 +32,15 @@ from evorew.record.layout import (  # noqa: F401  (re-exported: the logging API 
     blueprint,
     candidate_path,
 )
+from evorew.reward import WEIGHT_NAMES
 
 #: RGB per particle outcome class, in ``OUTCOMES`` order (glass, container, rim, spilled).
 OUTCOME_COLORS = ((120, 170, 255), (40, 200, 90), (250, 170, 30), (230, 50, 50))
 #: RGB per label class, as the paper colours them (original blue, other green, none red).
 CLASS_COLORS = {"original": (31, 119, 180), "other": (44, 160, 44), "none": (214, 39, 40)}
-#: Default particle decimation: every control step. Measured (notes/record_sizes.md): a
-#: T=500, P=32, L=10 episode costs ~0.3 MB at stride 1 and the particles only ~50 kB of it
-#: (compressed), so decimating would save little; pass a larger stride for longer episodes.
+#: Default particle decimation: every control step. The particles are a small share of an
+#: episode's bytes (BENCHMARKS.md, "Rerun recordings"), so decimating would save little; pass a
+#: larger stride for longer episodes.
 PARTICLE_STRIDE = 1
 
 
@@ -139,36 +138,47 @@ def log_episode(
     """
     if particle_stride < 1:
         raise ValueError(f"particle_stride must be >= 1, got {particle_stride}")
-    T, P = record.n_steps, record.n_particles
     t = np.asarray(record.time, dtype=np.float64)
     times = rr.TimeColumn(SIM_TIME, duration=t)
-    world, plot = f"{path}/world", f"{path}/plot"
-
+    world = f"{path}/world"
+    _log_static_scene(rec, record, world)
+    _log_arm_and_glass(rec, record, world, times)
+    _log_particles(rec, record, world, t, particle_stride)
+    _log_plots(rec, record, f"{path}/plot", times)
     rec.log(
-        world,
-        rr.AnnotationContext(
-            [
-                rr.AnnotationInfo(id=k, label=n, color=OUTCOME_COLORS[k])
-                for k, n in enumerate(OUTCOMES)
-            ]
+        f"{path}/summary",
+        rr.TextDocument(_summary(record), media_type="text/markdown"),
+        static=True,
+    )
+
+
+def _log_static_scene(rec: rr.RecordingStream, record: EpisodeRecord, world: str) -> None:
+    """The outcome classes' names and colours, and the container (when the record has it)."""
+    infos = [
+        rr.AnnotationInfo(id=k, label=n, color=OUTCOME_COLORS[k]) for k, n in enumerate(OUTCOMES)
+    ]
+    rec.log(world, rr.AnnotationContext(infos), static=True)
+    box = record.meta.get("container")
+    if not box:
+        return
+    c, h = np.asarray(box["center"], float), np.asarray(box["inner_half"], float)
+    wall = float(box["wall_height"])
+    rec.log(
+        f"{world}/container",
+        rr.Boxes3D(
+            centers=[[c[0], c[1], c[2] + wall / 2]],
+            half_sizes=[[h[0], h[1], wall / 2]],
+            colors=[(160, 160, 160)],
+            labels=["container"],
         ),
         static=True,
     )
-    box = record.meta.get("container")
-    if box:
-        c, h = np.asarray(box["center"], float), np.asarray(box["inner_half"], float)
-        wall = float(box["wall_height"])
-        rec.log(
-            f"{world}/container",
-            rr.Boxes3D(
-                centers=[[c[0], c[1], c[2] + wall / 2]],
-                half_sizes=[[h[0], h[1], wall / 2]],
-                colors=[(160, 160, 160)],
-                labels=["container"],
-            ),
-            static=True,
-        )
 
+
+def _log_arm_and_glass(
+    rec: rr.RecordingStream, record: EpisodeRecord, world: str, times: rr.TimeColumn
+) -> None:
+    """The arm's links as capsules, the glass's box and pose, and the end effector's path."""
     links = np.asarray(record.link_pos, dtype=np.float32)
     lengths, starts, quats = link_capsules(links)
     n_seg = lengths.shape[1]
@@ -184,7 +194,7 @@ def log_episode(
             lengths=lengths.reshape(-1),
             translations=starts.reshape(-1, 3),
             quaternions=quats.reshape(-1, 4),
-        ).partition([n_seg] * T),
+        ).partition([n_seg] * record.n_steps),
     )
     quat = np.asarray(record.glass_quat, dtype=np.float64)[:, [1, 2, 3, 0]]  # wxyz -> xyzw
     rec.send_columns(
@@ -197,12 +207,17 @@ def log_episode(
         rr.Boxes3D(half_sizes=[GLASS_HALF_SIZE], colors=[(200, 220, 255, 110)], fill_mode="Solid"),
         static=True,
     )
-
     ee = _ee_init(record)[None] + np.asarray(record.ee_pos, dtype=np.float64)
     rec.log(f"{world}/ee_path", rr.LineStrips3D([ee], colors=[(255, 255, 255)]), static=True)
     rec.send_columns(f"{world}/ee", indexes=[times], columns=rr.Points3D.columns(positions=ee))
 
-    idx = np.unique(np.append(np.arange(0, T, particle_stride), T - 1))  # keep the last frame
+
+def _log_particles(
+    rec: rr.RecordingStream, record: EpisodeRecord, world: str, t: np.ndarray, stride: int
+) -> None:
+    """The particles every ``stride`` control steps and at the last, coloured by class."""
+    T, P = record.n_steps, record.n_particles
+    idx = np.unique(np.append(np.arange(0, T, stride), T - 1))  # keep the last frame
     cls = _step_classes(record)[idx]
     pos = np.asarray(record.particle_pos[idx], dtype=np.float32)
     radius = float(record.meta.get("particle_radius", 0.0085))
@@ -219,6 +234,11 @@ def log_episode(
         ).partition([P] * len(idx)),
     )
 
+
+def _log_plots(
+    rec: rr.RecordingStream, record: EpisodeRecord, plot: str, times: rr.TimeColumn
+) -> None:
+    """The episode's series: scale force, torques, end-effector pose, outcomes, reward terms."""
     _series(rec, f"{plot}/scale_force", times, record.scale_force, ["scale force [N]"])
     _series(rec, f"{plot}/torques", times, record.torques, [f"tau{j + 1}" for j in range(7)])
     _series(rec, f"{plot}/ee_pos", times, record.ee_pos, ["x", "y", "z"])
@@ -226,8 +246,12 @@ def log_episode(
     _series(rec, f"{plot}/outcomes", times, record.outcomes, list(OUTCOMES))
     _series(rec, f"{plot}/reward/accuracy", times, record.accuracy, ["accuracy"])
     _series(rec, f"{plot}/reward/effort", times, record.effort, ["effort"])
+
+
+def _summary(record: EpisodeRecord) -> str:
+    """The episode's summary text (Markdown): source, seed, final outcome fractions, warnings."""
     frac = record.final_fractions
-    text = "\n".join(
+    return "\n".join(
         [
             f"**source** {record.meta.get('source', '?')}  **seed** {record.meta.get('seed', '?')}",
             "",
@@ -238,7 +262,6 @@ def log_episode(
         + ["", f"still pouring: {record.still_pouring}"]
         + [f"- warning: {w}" for w in record.warnings]
     )
-    rec.log(f"{path}/summary", rr.TextDocument(text, media_type="text/markdown"), static=True)
 
 
 def _metrics_frame(
@@ -335,7 +358,7 @@ def log_candidate(rec: rr.RecordingStream, row: Mapping[str, Any], path: str) ->
     rec.log(
         f"{path}/info", rr.TextDocument("\n".join(lines), media_type="text/markdown"), static=True
     )
-    w = {k: float(row[k]) for k in ("w_a", "w_t", "w_e") if k in row}
+    w = {k: float(row[k]) for k in WEIGHT_NAMES if k in row}
     rec.log(f"{path}/weights", rr.AnyValues(**w), static=True)
 
 
@@ -374,11 +397,3 @@ def log_run_overview(rec: rr.RecordingStream, candidates: pd.DataFrame) -> None:
         rr.TextDocument("\n".join(table), media_type="text/markdown"),
         static=True,
     )
-
-
-def write_run_recordings(run_dir: str | os.PathLike, **kwargs: Any) -> list[Path]:
-    """Write a run store's recordings; see :func:`evorew.record.recordings.write_run_recordings`
-    (kept there so that this module only logs and never touches files)."""
-    from evorew.record.recordings import write_run_recordings as write
-
-    return write(run_dir, **kwargs)

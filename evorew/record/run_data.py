@@ -1,77 +1,73 @@
-"""Read-only access to a run store (layout in the search layer's run store contract).
+"""A read-only view of a run store (:class:`evorew.search.store.RunStore`) for its readers.
 
-``RUN/run.json``, ``RUN/candidates.parquet``, ``RUN/candidates/<id>/metrics.parquet`` and
-``RUN/candidates/<id>/episodes/episode_*.npz``. Missing optional parts (metrics, episodes,
-labels) read as empty; a missing or unreadable run gives a :class:`RunStoreError` that says
-what is wrong and what to do.
+The report, the rerun recordings and the skill catalogue read a run through :class:`RunData`:
+the config, the typed candidates table, each candidate's training curve and evaluation
+episodes, and the labelling's speed rule. It never writes. Missing optional parts (metrics,
+episodes, labels) read as empty; a missing or unreadable run is a
+:class:`~evorew.search.store.StoreError` that says what is wrong and what to do.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
-from evorew.io import atomic_write_bytes
-from evorew.pour.episode import EpisodeRecord, RecordError
+from evorew.pour.episode import EpisodeRecord
+from evorew.search.store import RunStore, StoreError
 
 
-class RunStoreError(ValueError):
-    """A run directory is missing or does not hold a readable run store."""
-
-
-@dataclasses.dataclass(frozen=True)
 class RunData:
     """A run store opened for reading.
 
     Attributes:
       path: the run directory.
-      config: the parsed ``run.json``.
-      candidates: one row per candidate (``candidates.parquet``), in file order.
+      config: the parsed ``run.json`` (config, mode, versions, commit, created, ...).
+      candidates: one row per candidate (``candidates.parquet``, typed as the store types it),
+        in planning order.
     """
 
-    path: Path
-    config: dict[str, Any]
-    candidates: pd.DataFrame
+    def __init__(self, store: RunStore) -> None:
+        self._store = store
+        self.path: Path = store.path
+        self.config: dict[str, Any] = store.meta
+        self.candidates: pd.DataFrame = store.candidates()
 
     def candidate_dir(self, candidate: str) -> Path:
-        return self.path / "candidates" / str(candidate)
+        return self._store.candidate_dir(str(candidate))
+
+    def checkpoint_path(self, candidate: str) -> Path:
+        return self._store.checkpoint_path(str(candidate))
 
     def metrics(self, candidate: str) -> pd.DataFrame:
         """The training curve of ``candidate``; an empty frame if it has none."""
-        p = self.candidate_dir(candidate) / "metrics.parquet"
-        return pd.read_parquet(p) if p.exists() else pd.DataFrame()
+        if not (self.candidate_dir(candidate) / "metrics.parquet").is_file():
+            return pd.DataFrame()
+        return self._store.load_metrics(str(candidate))
 
     def episode_paths(self, candidate: str) -> list[Path]:
-        return sorted((self.candidate_dir(candidate) / "episodes").glob("episode_*.npz"))
+        """The evaluation record files of ``candidate`` in order; empty if it has none."""
+        return self._store.episode_paths(str(candidate))
 
     def episodes(self, candidate: str) -> list[EpisodeRecord]:
         """The evaluation records of ``candidate`` in order; empty if it has none."""
         return [EpisodeRecord.load(p) for p in self.episode_paths(candidate)]
 
+    def skill_links(self) -> dict[str, dict[str, str]]:
+        """Skill library folder -> {candidate: skill id} of the skills exported from the run."""
+        return self._store.skill_links()
+
+    def label_rule(self) -> dict[str, Any] | None:
+        """The speed rule of the run's labelling (``labels.json``); None when not labelled."""
+        return self._store.label_rule()
+
 
 def load_run(run_dir: str | os.PathLike) -> RunData:
-    """Open the run store at ``run_dir``."""
-    run = Path(run_dir)
-    if not run.is_dir():
-        raise RunStoreError(f"no run directory at {run}; pass the RUN folder written by the search")
-    cfg_path, cand_path = run / "run.json", run / "candidates.parquet"
-    for p in (cfg_path, cand_path):
-        if not p.exists():
-            raise RunStoreError(f"{run} is not a run store: {p.name} is missing")
-    try:
-        config = json.loads(cfg_path.read_text())
-        candidates = pd.read_parquet(cand_path)
-    except (OSError, ValueError) as e:
-        raise RunStoreError(f"{run} has an unreadable run.json or candidates.parquet: {e}") from e
-    if "candidate" not in candidates.columns:
-        raise RunStoreError(f"{cand_path} has no 'candidate' column; it is not a candidates table")
-    candidates = candidates.assign(candidate=candidates["candidate"].astype(str))
-    return RunData(path=run, config=config, candidates=candidates)
+    """Open the run store at ``run_dir`` for reading; :class:`StoreError` if it is missing,
+    corrupt or not a run store."""
+    return RunData(RunStore.open(run_dir))
 
 
-__all__ = ["RecordError", "RunData", "RunStoreError", "atomic_write_bytes", "load_run"]
+__all__ = ["RunData", "StoreError", "load_run"]

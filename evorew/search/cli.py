@@ -180,7 +180,7 @@ def _finish(store: RunStore, args: argparse.Namespace, live: Any = None) -> int:
     """Label the run, write its rerun recordings and its report (unless ``--no-finish``)."""
     if getattr(args, "no_finish", False):
         return 0
-    from evorew.demo import finish_run
+    from evorew.pipeline import finish_run
 
     finish_run(store.path, live=live)
     return 0

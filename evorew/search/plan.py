@@ -11,6 +11,10 @@ and, with probability ``inherit_prob``, fine-tunes the parent's checkpoint (``in
 parent id) for ``finetune_fraction`` of the training budget; otherwise it trains from scratch.
 Failed candidates are never parents; with no finished candidate at all, the baseline is.
 
+The planner marks the candidates of the baseline configuration (``baseline`` column): the
+grid's centre (z = 0 for both mutated weights, every seed) and explore's generation-0 baseline
+(``gen000_000``). Their pours are the speed reference of the labels.
+
 Behaviour features of a candidate are the episode means of the numeric columns of its
 ``features.parquet``. Novelty: in a grid, the k-NN novelty of every done candidate among all
 done ones; in explore, each done candidate of generation g against the archive of generations
@@ -46,19 +50,47 @@ def plan_grid(config: SearchConfig) -> tuple[list[dict], list[dict], dict]:
     rows = [
         {
             "candidate": f"grid_t{i}_e{j}_s{k}",
-            "w_a": w.w_a,
-            "w_t": w.w_t,
-            "w_e": w.w_e,
+            **w.to_dict(),
             "seed": seed,
             "generation": 0,
             "grid_i": i,
             "grid_j": j,
+            "baseline": _grid_centre(config, i, j),
             "status": "pending",
         }
         for k, seed in enumerate(config.seeds)
         for i, j, w in grid.cells
     ]
     return rows, [a.to_dict() for a in grid.adjustments], {"w_t": grid.w_t, "w_e": grid.w_e}
+
+
+def _grid_centre(config: SearchConfig, i: int, j: int) -> bool:
+    """Whether grid cell (i, j) is the baseline configuration (z = 0 for w_t and w_e)."""
+    return 0 <= i and 0 <= j and config.grid_z[i] == 0.0 and config.grid_z[j] == 0.0
+
+
+def _explore_id(g: int, c: int) -> str:
+    return f"gen{g:03d}_{c:03d}"
+
+
+def _explore_baseline(g: int, c: int) -> bool:
+    """Whether explore's candidate c of generation g is the baseline (the first of gen 0)."""
+    return g == 0 and c == 0
+
+
+def baseline_mask(config: SearchConfig, mode: str, table: pd.DataFrame) -> np.ndarray:
+    """[N] bool: the rows of ``table`` the planner marks ``baseline`` (see the module
+    docstring), from their grid indices or ids; for tables written before the column existed."""
+    if mode == "grid":
+        n = len(config.grid_z)
+        return np.array(
+            [
+                0 <= i < n and 0 <= j < n and _grid_centre(config, i, j)
+                for i, j in zip(table["grid_i"], table["grid_j"], strict=True)
+            ],
+            dtype=bool,
+        )
+    return (table["candidate"].astype(str) == _explore_id(0, 0)).to_numpy()
 
 
 def _seed(config: SearchConfig, g: int, c: int) -> int:
@@ -82,12 +114,12 @@ def plan_generation(
             config.selection, config.population, rng, f, score, config.novelty_k
         )
     for c in range(config.population):
-        cid = f"gen{g:03d}_{c:03d}"
+        cid = _explore_id(g, c)
         parent, init, pw = "", "", base
         if g > 0 and len(done):
             prow = done.iloc[int(picks[c])]
             parent = str(prow["candidate"])
-            pw = RewardWeights(prow["w_a"], prow["w_t"], prow["w_e"])
+            pw = RewardWeights.from_row(prow)
         if g == 0 and c == 0:
             w = base
         else:
@@ -98,15 +130,14 @@ def plan_generation(
         rows.append(
             {
                 "candidate": cid,
-                "w_a": w.w_a,
-                "w_t": w.w_t,
-                "w_e": w.w_e,
+                **w.to_dict(),
                 "seed": _seed(config, g, c),
                 "parent": parent,
                 "generation": g,
                 "grid_i": -1,
                 "grid_j": -1,
                 "init": init,
+                "baseline": _explore_baseline(g, c),
                 "status": "pending",
             }
         )

@@ -16,7 +16,6 @@ metrics, features and every evaluation episode for ``done``): anything less is s
 from __future__ import annotations
 
 import dataclasses
-import datetime as _dt
 import os
 import re
 from pathlib import Path
@@ -26,8 +25,9 @@ import numpy as np
 import pandas as pd
 
 from evorew.config import from_dict
+from evorew.reward import WEIGHT_NAMES
 from evorew.search.config import SearchConfig
-from evorew.search.store import RunStore, StoreError, make_rows, read_parquet
+from evorew.search.store import LABELS_FILE, RunStore, StoreError, make_rows, read_parquet
 
 
 @dataclasses.dataclass(frozen=True)
@@ -135,7 +135,7 @@ def _row_from_files(store: RunStore, cid: str, planned: dict | None, config: Sea
         row["generation"] = int(m.group(1))
     head = _checkpoint_header(store.checkpoint_path(cid))
     if planned is None and head:
-        row.update(zip(("w_a", "w_t", "w_e"), map(float, head["weights"]), strict=True))
+        row.update(zip(WEIGHT_NAMES, map(float, head["weights"]), strict=True))
         row["seed"] = int(head["seed"])
     row["status"] = "pending"
     if head and _complete(store, cid, config.eval_episodes):
@@ -197,14 +197,13 @@ def rebuild_table(store: RunStore) -> tuple[pd.DataFrame, dict[str, Any]]:
 
 def _restore_labels(store: RunStore, table: pd.DataFrame) -> tuple[pd.DataFrame, str]:
     """Label columns from ``labels.parquet`` (the episode labels), else "" (not labelled)."""
-    from evorew.behaviour.cli import POLICY_COLUMNS
+    from evorew.behaviour.labelling import POLICY_COLUMNS
     from evorew.behaviour.model import policy_labels
 
-    path = store.path / "labels.parquet"
-    if not path.is_file():
+    if not (store.path / LABELS_FILE).is_file():
         return table, ""
     try:
-        episodes = read_parquet(path, "episode labels")
+        episodes = store.episode_labels()
         pol = policy_labels(episodes, by="candidate").set_index("candidate")
     except (StoreError, KeyError, ValueError):
         return table, "labels.parquet is unreadable too: run `evorew label RUN`"
@@ -231,11 +230,7 @@ def repair(run_dir: str | os.PathLike, force: bool = False) -> RepairReport:
     with store.driving():
         table, found = rebuild_table(store)
         table, labels = _restore_labels(store, table)
-        backup = None
-        if store.table_path.is_file():
-            stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%d-%H%M%S")
-            backup = store.table_path.with_name(f"candidates.parquet.damaged-{stamp}")
-            os.replace(store.table_path, backup)
+        backup = store.set_aside_table()
         store.write_table(table)
     counts = {s: int((table["status"] == s).sum()) for s in ("done", "failed", "pending")}
     return RepairReport(

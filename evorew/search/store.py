@@ -1,10 +1,13 @@
-"""The run store: one directory per search run (layout in the project notes).
+"""The run store: one directory per search run, and the only code that writes its files.
 
 ::
 
     RUN/run.json                          config, mode, library versions, source commit, created,
                                           adjustments
     RUN/candidates.parquet                one row per candidate (:data:`COLUMNS`)
+    RUN/labels.parquet                    one label per evaluation episode (``evorew label``)
+    RUN/labels.json                       the speed rule the pours were named by
+    RUN/skills.json                       the skill libraries its skills were exported to
     RUN/candidates/<id>/candidate.json    the candidate's own row (for rebuilding the table)
     RUN/candidates/<id>/checkpoint.npz    the trained policy (format owned by evorew.ppo)
     RUN/candidates/<id>/metrics.parquet   the training curve
@@ -17,6 +20,11 @@ its ``done`` row last, so a ``done`` row implies complete files. Each candidate'
 holds its own row (``candidate.json``, written before the table row at planning and when it
 finishes), so a lost or corrupt table can be rebuilt from the folders
 (:mod:`evorew.search.repair`).
+
+Readers that only read (the report, the recordings, the skill catalogue) use the read-only view
+:class:`evorew.record.run_data.RunData` over a store; everything that writes goes through
+:class:`RunStore`, while holding the run's lock (:meth:`RunStore.driving`) where others might
+drive the same run.
 """
 
 from __future__ import annotations
@@ -41,10 +49,15 @@ from evorew.versions import library_versions, source_commit
 FORMAT_VERSION = 1
 #: A candidate's own row inside its folder.
 ROW_FILE = "candidate.json"
+#: The run's episode labels and its speed rule (written by :meth:`RunStore.write_labels`).
+LABELS_FILE, LABEL_RULE_FILE = "labels.parquet", "labels.json"
+#: Where the run's skills were exported: ``{"libraries": {DIR: {candidate: skill id}}}``.
+SKILL_LINKS_FILE = "skills.json"
 STATUSES = ("pending", "running", "done", "failed")
 
 #: Candidate columns and their dtypes (label columns are filled by the behaviour layer;
-#: ``novelty``/``archived``/``chunk`` are the search's own bookkeeping).
+#: ``novelty``/``archived`` are the search's own bookkeeping; ``baseline`` marks the candidates
+#: the planner made with the configured baseline weights, the speed reference of the labels).
 COLUMNS: dict[str, Any] = {
     "candidate": "str",
     "w_a": "float64",
@@ -56,6 +69,7 @@ COLUMNS: dict[str, Any] = {
     "grid_i": "int64",
     "grid_j": "int64",
     "init": "str",
+    "baseline": "bool",
     "status": "str",
     "reason": "str",
     "train_env_steps": "int64",
@@ -183,6 +197,11 @@ class RunStore:
         (``check_table``) if the candidates table is missing or corrupt."""
         path = Path(path)
         meta_path = path / "run.json"
+        if not path.is_dir():
+            raise StoreError(
+                f"no run at {path} (no such directory); pass the RUN folder written by "
+                "`evorew grid|explore|demo`"
+            )
         if not meta_path.is_file():
             raise StoreError(f"no run at {path} (run.json missing)")
         try:
@@ -235,6 +254,17 @@ class RunStore:
         atomic_write_bytes(self.table_path, frame_to_parquet_bytes(df), fsync=True)
         self._table = df
 
+    def set_aside_table(self) -> Path | None:
+        """Move the candidates table aside as ``candidates.parquet.damaged-<UTC time>`` (kept,
+        never deleted) before it is rebuilt; returns where it went (None: there is none)."""
+        if not self.table_path.is_file():
+            return None
+        stamp = _dt.datetime.now(_dt.UTC).strftime("%Y%m%d-%H%M%S")
+        backup = self.table_path.with_name(f"{self.table_path.name}.damaged-{stamp}")
+        os.replace(self.table_path, backup)
+        self._table = None
+        return backup
+
     def add_candidates(self, rows: list[Mapping[str, Any]]) -> None:
         """Append new candidate rows (ids must be new); each row goes to its candidate folder
         first (``candidate.json``), then to the table."""
@@ -275,8 +305,18 @@ class RunStore:
 
         Raises :class:`StoreError` if another live process holds it. A lock left by a killed
         process (its pid no longer exists) is taken over, so ``resume`` works after kill -9.
+        Re-entrant: inside a ``driving()`` of the same run (by any store of this process) it
+        only holds on, and the outer one releases the lock.
         """
         lock = self.path / "driver.lock"
+        key = str(lock.resolve())
+        if _HELD.get(key):
+            _HELD[key] += 1
+            try:
+                yield
+            finally:
+                _HELD[key] -= 1
+            return
         if lock.is_file():
             try:
                 pid = int(lock.read_text().split()[0])
@@ -288,10 +328,69 @@ class RunStore:
                     f"stop it (kill {pid}) before resuming"
                 )
         atomic_write_bytes(lock, f"{os.getpid()}\n".encode())
+        _HELD[key] = 1
         try:
             yield
         finally:
+            del _HELD[key]
             lock.unlink(missing_ok=True)
+
+    @property
+    def driven(self) -> bool:
+        """Whether this process holds the run's lock (inside :meth:`driving`)."""
+        return bool(_HELD.get(str((self.path / "driver.lock").resolve())))
+
+    # -- labels ---------------------------------------------------------------------------------
+    def write_labels(
+        self,
+        episodes: pd.DataFrame,
+        policies: Mapping[str, Mapping[str, Any]],
+        rule: Mapping[str, Any],
+    ) -> None:
+        """Store a labelling of the run: the episode labels (``labels.parquet``), the speed
+        rule (``labels.json``), then each candidate's label columns in the table (``policies``:
+        candidate id -> {column: value}, typed as :data:`COLUMNS` says). Needs the run's lock
+        (call it inside :meth:`driving`), so no driver rewrites the table meanwhile."""
+        if not self.driven:
+            raise StoreError(
+                f"labels of {self.path} are written under the run's lock: call write_labels "
+                "inside `with store.driving():`"
+            )
+        atomic_write_bytes(self.path / LABELS_FILE, frame_to_parquet_bytes(episodes))
+        text = json.dumps(dict(rule), indent=1, default=_json_default) + "\n"
+        atomic_write_bytes(self.path / LABEL_RULE_FILE, text.encode())
+        self.update_many(policies)
+
+    def episode_labels(self) -> pd.DataFrame:
+        """The episode labels of the last labelling; :class:`StoreError` if missing/corrupt."""
+        return read_parquet(self.path / LABELS_FILE, "episode labels")
+
+    def label_rule(self) -> dict[str, Any] | None:
+        """The speed rule of the last labelling (``labels.json``); None if missing/unreadable."""
+        try:
+            data = json.loads((self.path / LABEL_RULE_FILE).read_text())
+        except (OSError, ValueError):
+            return None
+        return data if isinstance(data, dict) else None
+
+    # -- exported skills ------------------------------------------------------------------------
+    def skill_links(self) -> dict[str, dict[str, str]]:
+        """Skill library folder -> {candidate: skill id} of the skills exported from this run
+        (``skills.json``); {} when none was exported or the file is unreadable."""
+        try:
+            libs = json.loads((self.path / SKILL_LINKS_FILE).read_text())["libraries"]
+            return {str(lib): {str(c): str(s) for c, s in ids.items()} for lib, ids in libs.items()}
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            return {}
+
+    def link_skills(self, library: str | os.PathLike, ids: Mapping[str, str]) -> None:
+        """Record that the skills of candidates ``ids`` (candidate -> skill id) are in the
+        library folder ``library`` (merged with the links already recorded)."""
+        links = self.skill_links()
+        key = str(Path(library).resolve())
+        links[key] = {**links.get(key, {}), **ids}
+        text = json.dumps({"libraries": links}, indent=2)
+        atomic_write_bytes(self.path / SKILL_LINKS_FILE, text.encode())
 
     # -- per-candidate files --------------------------------------------------------------------
     def candidate_dir(self, candidate_id: str) -> Path:
@@ -366,6 +465,10 @@ class RunStore:
     def episodes_dir(self, candidate_id: str) -> Path:
         return self.candidate_dir(candidate_id) / "episodes"
 
+    def episode_paths(self, candidate_id: str) -> list[Path]:
+        """The candidate's episode files in order (empty if it has none)."""
+        return sorted(self.episodes_dir(candidate_id).glob("episode_*.npz"))
+
     def save_episodes(self, candidate_id: str, records: list[EpisodeRecord]) -> None:
         save_records(records, self.episodes_dir(candidate_id))
 
@@ -376,6 +479,10 @@ class RunStore:
 
     def load_episodes(self, candidate_id: str) -> list[EpisodeRecord]:
         return load_records(self.episodes_dir(candidate_id))
+
+
+#: Locks this process holds: resolved lock path -> nesting depth of :meth:`RunStore.driving`.
+_HELD: dict[str, int] = {}
 
 
 def _alive(pid: int) -> bool:

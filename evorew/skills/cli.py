@@ -70,7 +70,7 @@ def add_parser(subparsers) -> None:
 
 def cmd_skills(args: argparse.Namespace) -> int:
     """Handler of ``evorew skills``."""
-    from evorew.record.run_data import RunStoreError
+    from evorew.search.store import StoreError
     from evorew.skills.catalog import format_skills, run_skills
     from evorew.skills.export import export_skills
 
@@ -92,7 +92,7 @@ def cmd_skills(args: argparse.Namespace) -> int:
         if len(what) != 1:
             raise SkillError(f"expected RUN or export RUN, got {' '.join(what)}")
         skills = run_skills(what[0])
-    except (SkillError, RunStoreError, FileNotFoundError) as e:
+    except (SkillError, StoreError, FileNotFoundError) as e:
         print(f"evorew skills: {e}", file=sys.stderr)
         return 2
     if args.json:
@@ -106,7 +106,7 @@ def _refresh_report(run: Path) -> None:
     """Rewrite the run's report (when it has one) so that it links the library entries."""
     if not (run / "report" / "report.md").is_file():
         return
-    from evorew.demo import renderable
+    from evorew.pipeline import renderable
     from evorew.pour.render import storyboard
     from evorew.record.report import write_report
 

@@ -35,13 +35,13 @@ from typing import Any
 import pandas as pd
 
 from evorew.io import atomic_write_bytes
+from evorew.reward import RewardWeights
+from evorew.search.store import RunStore
 from evorew.skills.card import CARD_FILE, FORMAT, VERSION, read_card
 from evorew.skills.catalog import SkillError, run_skills
 from evorew.versions import source_commit
 
 INDEX_FILE = "index.json"
-#: The run's record of its exported skills: ``{"libraries": {DIR: {candidate: skill id}}}``.
-RUN_LINKS = "skills.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -102,7 +102,7 @@ def _card(run: Any, row: dict, ck: Any, sha: str, sid: str) -> dict[str, Any]:
         "class": str(row["label_class"]),
         "explanation": str(row["label_explanation"]),
         "agreement": float(row["label_agreement"]),
-        "weights": {k: float(row[k]) for k in ("w_a", "w_t", "w_e")},
+        "weights": RewardWeights.from_row(row).to_dict(),
         "seed": int(row["seed"]),
         "figures": {
             "time_to_target_s": float(row["time_to_target_mean"]),
@@ -182,17 +182,6 @@ def write_index(library: Path) -> Path:
     return atomic_write_bytes(library / INDEX_FILE, json.dumps(index, indent=2).encode())
 
 
-def _link_run(run_path: Path, library: Path, ids: dict[str, str]) -> None:
-    path = run_path / RUN_LINKS
-    try:
-        links = json.loads(path.read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        links = {}
-    libs = links.setdefault("libraries", {})
-    libs[str(library.resolve())] = {**libs.get(str(library.resolve()), {}), **ids}
-    atomic_write_bytes(path, json.dumps(links, indent=2).encode())
-
-
 def export_skills(
     run_dir: str | os.PathLike,
     out: str | os.PathLike,
@@ -236,7 +225,7 @@ def export_skills(
     with _locked(library):
         for row in chosen.to_dict("records"):
             cid = str(row["candidate"])
-            data = (run.candidate_dir(cid) / "checkpoint.npz").read_bytes()
+            data = run.checkpoint_path(cid).read_bytes()
             sha = hashlib.sha256(data).hexdigest()
             base = skill_id(row["label"], run.path.resolve().name, cid)
             sid, n = base, 1
@@ -263,5 +252,5 @@ def export_skills(
                 shutil.rmtree(tmp, ignore_errors=True)
             added.append(sid)
         index = write_index(library)
-    _link_run(run.path, library, ids)
+    RunStore.open(run.path, check_table=False).link_skills(library, ids)
     return ExportReport(library, tuple(added), tuple(kept), index)

@@ -7,6 +7,8 @@ import numpy as np
 import pandas as pd
 
 from evorew.behaviour import cli
+from evorew.behaviour.labelling import POLICY_COLUMNS
+from evorew.pipeline import run_features
 from evorew.pour.episode import save_records
 from tests.behaviour import synth
 
@@ -15,8 +17,8 @@ BASELINE = {"w_a": 10.0, "w_t": 4.0, "w_e": 0.5}
 
 
 def make_run(path, still_pouring=False, n_eps=3, behaviours=BEHAVIOUR_OF, baseline=None):
-    """A run store of synthetic episodes; candidate ``baseline`` (an id of ``behaviours``) is
-    trained under the run's configured baseline weights."""
+    """A run store of synthetic episodes; the planner marked candidate ``baseline`` (an id of
+    ``behaviours``) as the baseline configuration."""
     rows = []
     rng = np.random.default_rng(0)
     for i, (cid, b) in enumerate(behaviours.items()):
@@ -25,10 +27,12 @@ def make_run(path, still_pouring=False, n_eps=3, behaviours=BEHAVIOUR_OF, baseli
             recs = [synth.make_like(r, still_pouring=True) for r in recs]
         save_records(recs, path / "candidates" / cid / "episodes")
         w = (BASELINE["w_t"], BASELINE["w_e"]) if cid == baseline else (1.0 + i, 0.1 * i)
-        rows.append({"candidate": cid, "status": "done", "w_t": w[0], "w_e": w[1]})
-    rows.append({"candidate": "c9", "status": "failed", "w_t": 9.0, "w_e": 0.0})
+        row = {"candidate": cid, "status": "done", "w_t": w[0], "w_e": w[1]}
+        rows.append({**row, "baseline": cid == baseline})
+    rows.append({"candidate": "c9", "status": "failed", "w_t": 9.0, "w_e": 0.0, "baseline": False})
     pd.DataFrame(rows).to_parquet(path / "candidates.parquet", index=False)
-    (path / "run.json").write_text(json.dumps({"mode": "grid", "config": {"baseline": BASELINE}}))
+    meta = {"format_version": 1, "mode": "grid", "config": {"baseline": BASELINE}}
+    (path / "run.json").write_text(json.dumps(meta))
     return path
 
 
@@ -43,7 +47,7 @@ def test_label_run_writes_candidates_and_episode_labels(tmp_path, capsys):
     run = make_run(tmp_path)
     assert run_cli(run, "--save-model", tmp_path / "m.label") == 0
     cands = pd.read_parquet(run / "candidates.parquet").set_index("candidate")
-    for col in cli.POLICY_COLUMNS:
+    for col in POLICY_COLUMNS:
         assert col in cands
     assert cands.loc["c2", "label"] == "mixing" and cands.loc["c2", "label_class"] == "other"
     assert cands.loc["c3", "label"] == "no policy" and cands.loc["c3", "label_class"] == "none"
@@ -73,7 +77,7 @@ def test_all_still_pouring_run_is_excluded_not_a_crash(tmp_path, capsys):
 def test_bad_run_and_bad_model_are_clear_errors(tmp_path, capsys):
     assert run_cli(tmp_path / "nope") == 2
     err = capsys.readouterr().err
-    assert "nope/candidates.parquet not found" in err and "run store" in err
+    assert "no run at" in err and "nope (no such directory)" in err
     run = make_run(tmp_path / "r", n_eps=1)
     (tmp_path / "bad.label").write_bytes(b"junk")
     assert run_cli(run, "--model", tmp_path / "bad.label") == 2
@@ -89,10 +93,8 @@ def test_pours_are_fast_against_the_baseline_configuration_and_the_report_says_s
 
     behaviours = {"b": "base_pour", "f0": "fast_pour", "f1": "fast_pour", "f2": "fast_pour"}
     run = make_run(tmp_path / "with", behaviours=behaviours, baseline="b")
-    assert cli.baseline_candidates(pd.read_parquet(run / "candidates.parquet"), BASELINE) == set()
-    assert cli.baseline_candidates(
-        pd.read_parquet(run / "candidates.parquet"), {"config": {"baseline": BASELINE}}
-    ) == {"b"}
+    _, feats, _ = run_features(run)
+    assert set(feats.loc[feats["baseline_config"], "candidate"]) == {"b"}  # the planner's mark
     assert run_cli(run) == 0
     cands = pd.read_parquet(run / "candidates.parquet").set_index("candidate")
     assert cands.loc["b", "label"] == "base pour"

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from evorew.cli import main
-from evorew.record.cli import viewer_env, wait_for_port
 from evorew.record.live import grpc_url
+from evorew.record.viewer import viewer_env, wait_for_port
 from evorew.search.store import RunStore
 from tests.record.rrd_read import read_rrd
 

@@ -9,7 +9,7 @@ import re
 import pandas as pd
 import pytest
 
-from evorew.record import cli
+from evorew.record import cli, viewer
 from evorew.record.report import class_counts, pour_speed_table, write_report
 from tests.record.fake_run import make_run
 
@@ -71,28 +71,26 @@ def test_review_dry_run_prints_local_viewer_command(tmp_path, capsys):
 
 
 def test_browser_opens_only_where_a_display_exists(monkeypatch):
-    from evorew.record import cli
-
-    monkeypatch.setattr(cli.sys, "platform", "linux")
-    assert not cli.has_display({}) and cli.has_display({"DISPLAY": ":0"})
-    assert cli.has_display({"WAYLAND_DISPLAY": "wayland-0"})
+    monkeypatch.setattr(viewer.sys, "platform", "linux")
+    assert not viewer.has_display({}) and viewer.has_display({"DISPLAY": ":0"})
+    assert viewer.has_display({"WAYLAND_DISPLAY": "wayland-0"})
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
-    assert cli.open_in_browser("http://127.0.0.1:1") is False  # headless: print, do not open
+    assert viewer.open_in_browser("http://127.0.0.1:1") is False  # headless: print, do not open
 
 
 def test_viewer_env_disables_analytics():
-    env = cli.viewer_env({"FORCE_RERUN_ANALYTICS": "1", "PATH": "/bin"})
+    env = viewer.viewer_env({"FORCE_RERUN_ANALYTICS": "1", "PATH": "/bin"})
     assert env["CI"] and "FORCE_RERUN_ANALYTICS" not in env and env["PATH"] == "/bin"
     with pytest.raises(ValueError, match="no recordings"):
-        cli.viewer_command([])
+        viewer.viewer_command([])
 
 
 def test_commands_report_bad_run(tmp_path, capsys):
     for cmd in ("review", "report", "record"):
         args = _parser().parse_args([cmd, str(tmp_path / "missing")])
         assert args.func(args) == 2
-        assert "no run directory" in capsys.readouterr().err
+        assert "no run at" in capsys.readouterr().err
     run = make_run(tmp_path, n_episodes=1, T=20, P=2)
     args = _parser().parse_args(["report", str(run), "--max-skills", "0"])
     assert args.func(args) == 0 and "report.md" in capsys.readouterr().out

@@ -11,7 +11,7 @@ import rerun as rr
 
 from evorew.record import rerun_log as rl
 from evorew.record.recordings import _save, episode_bytes, write_run_recordings
-from evorew.record.run_data import RunStoreError
+from evorew.search.store import StoreError
 from tests.record.fake_run import CANDIDATES, make_record, make_run
 from tests.record.rrd_read import read_rrd
 
@@ -135,10 +135,10 @@ def test_write_run_recordings(tmp_path, capsys):
 
 
 def test_bad_inputs(tmp_path):
-    with pytest.raises(RunStoreError, match="no run directory"):
+    with pytest.raises(StoreError, match="no run at .*no such directory"):
         write_run_recordings(tmp_path / "nope")
     (tmp_path / "r").mkdir()
-    with pytest.raises(RunStoreError, match="run.json"):
+    with pytest.raises(StoreError, match="run.json"):
         write_run_recordings(tmp_path / "r")
     with pytest.raises(ValueError, match="particle_stride"):
         rl.log_episode(rr.RecordingStream("t"), make_record(T=5, P=2), "x", 0)

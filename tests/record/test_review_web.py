@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import rerun as rr
 
-from evorew.record.cli import web_viewer_url
 from evorew.record.recordings import write_run_recordings
+from evorew.record.viewer import web_viewer_url
 from tests.record import chromium
 from tests.record.fake_run import CANDIDATES, make_run
 

@@ -7,8 +7,8 @@ import json
 import pandas as pd
 import pytest
 
-from evorew.behaviour.cli import label_run
 from evorew.cli import main
+from evorew.pipeline import label_run
 from evorew.search.backends import FakeBackend
 from evorew.search.executors import LocalExecutor
 from evorew.search.loop import resume, run_explore, run_grid

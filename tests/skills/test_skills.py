@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import shutil
+import stat
 import warnings
 
 import numpy as np
@@ -11,7 +14,7 @@ import pytest
 
 from evorew.cli import main
 from evorew.config import load_config
-from evorew.demo import finish_run
+from evorew.pipeline import finish_run
 from evorew.pour.video import read_video
 from evorew.search.config import SearchConfig
 from evorew.search.loop import run_grid
@@ -37,19 +40,44 @@ TINY = [
 ]
 
 
+@contextlib.contextmanager
+def _umask(mask: int):
+    old = os.umask(mask)
+    try:
+        yield
+    finally:
+        os.umask(old)
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     path = tmp_path_factory.mktemp("skills") / "tiny"
-    run_grid(load_config(SearchConfig, None, TINY), path)
-    finish_run(path)  # label, record, report: as grid/demo do
+    with _umask(0o022):  # the usual umask, whatever the test process was started with
+        run_grid(load_config(SearchConfig, None, TINY), path)
+        finish_run(path)  # label, record, report: as grid/demo do
     return path
 
 
 @pytest.fixture(scope="module")
 def library(run, tmp_path_factory):
     lib = tmp_path_factory.mktemp("lib") / "skills"
-    assert main(["skills", "export", str(run), "--out", str(lib), "--include-none"]) == 0
+    with _umask(0o022):
+        assert main(["skills", "export", str(run), "--out", str(lib), "--include-none"]) == 0
     return lib
+
+
+def test_a_fresh_library_and_its_run_are_readable_by_others(run, library):
+    """Every file written for people to share gets the usual mode (0644 at umask 022), not
+    the 0600 of a temp file: the library's video, recording, index, cards, checkpoints and
+    storyboards, and the run's store, labels, report and recordings."""
+    files = sorted(p for root in (library, run) for p in root.rglob("*") if p.is_file())
+    names = {p.name for p in files}
+    want = {"episode.mp4", "recording.rrd", "index.json", "card.json", "checkpoint.npz"}
+    want |= {"storyboard.png", "candidates.parquet", "labels.parquet", "labels.json"}
+    want |= {"run.json", "report.md", "report.html", "overview.rrd", "weight_map.png"}
+    assert want <= names, want - names
+    modes = {str(p): oct(stat.S_IMODE(p.stat().st_mode)) for p in files}
+    assert {m for m in modes.values()} == {"0o644"}, modes
 
 
 def test_skills_lists_labels_with_their_policies_best_first(run, capsys):
@@ -153,10 +181,10 @@ def test_fake_backend_runs_have_no_exportable_skills(tmp_path, capsys):
 
     run = tmp_path / "fake"
     run_grid(fast_config("grid_z=[0]", "seeds=[0]"), run)
-    from evorew.behaviour.cli import label_run
+    from evorew.pipeline import label_run
 
     label_run(run)
     assert main(["skills", "export", str(run), "--out", str(tmp_path / "lib")]) == 2
     assert "fake backend" in capsys.readouterr().err
     assert main(["skills", str(tmp_path / "missing")]) == 2
-    assert "no run directory" in capsys.readouterr().err
+    assert "no run at" in capsys.readouterr().err
