@@ -10,6 +10,7 @@ noise get cluster -1).
 from __future__ import annotations
 
 import dataclasses
+import math
 import warnings
 from typing import Any
 
@@ -45,8 +46,8 @@ CLUSTER_FEATURES = (
     "mean_effort",
 )
 #: Weights of the scaled features (missing ones weigh 1), unless :func:`fit_clusters` gets
-#: ``weights``. Empty: on the zoo's development split (seeds 100/101) weighting the features the
-#: naming rules read by 1.5-3 made the labels worse (name accuracy 95.7 % -> 87-94 %).
+#: ``weights``. Empty: every scaled feature weighs 1 (weighting the features the naming rules
+#: read made the zoo's labels worse: BENCHMARKS.md, "Where the labeller's constants come from").
 FEATURE_WEIGHTS: dict[str, float] = {}
 #: What an undefined (NaN) feature means for clustering: a fixed value, or "duration" for the
 #: episode's duration (never reaching the target or never pouring counts as "at the very end").
@@ -89,14 +90,61 @@ def feature_matrix(df: pd.DataFrame, columns: tuple[str, ...] = CLUSTER_FEATURES
 
 
 @dataclasses.dataclass(frozen=True)
+class Space:
+    """The fitted map from [N, F] features to the clustering space, as plain arrays:
+    ``z = ((x - center) / scale * weights) @ components.T - mean @ components.T`` (the last
+    step only with PCA), the arithmetic of the scikit-learn pipeline it was fitted with.
+
+    Attributes:
+      center: [F] the scaler's centre (mean, or median for the robust scaler).
+      scale: [F] the scaler's scale (std, or IQR; 1 where the feature is constant).
+      weights: [F] feature weights applied after scaling.
+      pca_mean: [F] the PCA's mean, or an empty array without PCA.
+      pca_components: [D, F] the PCA's components, or an empty array without PCA.
+    """
+
+    center: np.ndarray
+    scale: np.ndarray
+    weights: np.ndarray
+    pca_mean: np.ndarray
+    pca_components: np.ndarray
+
+    @classmethod
+    def of(cls, pipeline: Pipeline) -> Space:
+        """The arrays of a fitted :func:`_make_transform` pipeline."""
+        scaler, pca = pipeline.named_steps["scale"], pipeline.named_steps.get("pca")
+        center = scaler.mean_ if isinstance(scaler, StandardScaler) else scaler.center_
+        weights = pipeline.named_steps["weigh"].kw_args["weights"]
+        empty = np.zeros(0)
+        return cls(
+            np.asarray(center, float),
+            np.asarray(scaler.scale_, float),
+            np.asarray(weights, float),
+            empty if pca is None else np.asarray(pca.mean_, float),
+            empty if pca is None else np.asarray(pca.components_, float),
+        )
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        """[N, D] clustering-space coordinates of a [N, F] feature matrix."""
+        z = (np.asarray(x, float) - self.center) / self.scale * self.weights
+        if self.pca_components.size:
+            c = self.pca_components
+            z = z @ c.T - self.pca_mean.reshape(1, -1) @ c.T
+        return z
+
+
+@dataclasses.dataclass(frozen=True)
 class ClusterFit:
-    """A fitted clustering.
+    """A fitted clustering, held as plain arrays (it is saved without pickling).
 
     Attributes:
       method: one of :data:`METHODS`.
       columns: feature columns, in matrix order.
-      transform: fitted scaler (+ PCA) pipeline mapping [N, F] features to the clustering space.
-      clusterer: fitted sklearn estimator (GaussianMixture, KMeans or HDBSCAN).
+      space: the fitted scaler (+ PCA) mapping [N, F] features to the clustering space.
+      params: the clusterer's parameters in that space, by which new rows are assigned: for
+        ``gmm`` ``weights`` [K], ``means`` [K, D] and ``precisions_cholesky`` [K, D] (diagonal
+        covariances), for ``kmeans`` ``centers`` [K, D]; empty for ``hdbscan`` and for a fit on
+        fewer than 2 rows (new rows go to the nearest of :attr:`centres`).
       labels: [N] cluster index per fitted row (-1: HDBSCAN noise).
       k: number of clusters (noise excluded).
       scores: criterion per k tried ({k: BIC} for gmm, {k: silhouette} for kmeans, {} otherwise).
@@ -107,27 +155,57 @@ class ClusterFit:
 
     method: str
     columns: tuple[str, ...]
-    transform: Pipeline
-    clusterer: Any
+    space: Space
+    params: dict[str, np.ndarray]
     labels: np.ndarray
     k: int
     scores: dict[int, float]
     centres: np.ndarray
     mapping: dict[int, int]
 
+    def embed(self, df: pd.DataFrame) -> np.ndarray:
+        """[N, D] clustering-space coordinates of the rows of a feature table."""
+        return self.space.transform(feature_matrix(df, self.columns))
+
     def predict(self, df: pd.DataFrame) -> np.ndarray:
         """[N] cluster of each row of a feature table (HDBSCAN: nearest cluster centre)."""
         if len(df) == 0:
             return np.zeros(0, dtype=int)
-        z = self.transform.transform(feature_matrix(df, self.columns))
+        z = self.embed(df)
         if len(self.centres) == 0:
             return np.full(len(z), -1)
         nearest = np.argmin(np.linalg.norm(z[:, None, :] - self.centres[None], axis=-1), axis=1)
-        if self.method == "hdbscan" or self.clusterer is None:
+        if self.method == "hdbscan" or not self.params:
             return nearest.astype(int)
-        raw = self.clusterer.predict(z)
+        raw = _assign(self.method, self.params, z)
         pairs = zip(raw, nearest, strict=True)
         return np.array([self.mapping.get(int(r), int(c)) for r, c in pairs], dtype=int)
+
+
+def gmm_log_prob(z: np.ndarray, params: dict[str, np.ndarray]) -> np.ndarray:
+    """[N, K] weighted log density of each diagonal-covariance mixture component at ``z``
+    [N, D] (the computation of scikit-learn's ``GaussianMixture.predict``)."""
+    prec_chol, means = params["precisions_cholesky"], params["means"]
+    log_det = np.sum(np.log(prec_chol), axis=1)
+    precisions = prec_chol**2
+    log_prob = (
+        np.sum(means**2 * precisions, axis=1)
+        - 2.0 * (z @ (means * precisions).T)
+        + (z**2 @ precisions.T)
+    )
+    n_features = z.shape[1]
+    return (
+        -0.5 * (n_features * math.log(2 * math.pi) + log_prob) + log_det + np.log(params["weights"])
+    )
+
+
+def _assign(method: str, params: dict[str, np.ndarray], z: np.ndarray) -> np.ndarray:
+    """[N] the clusterer's own label of each row of ``z``: the most likely mixture component
+    (gmm) or the nearest centre (kmeans)."""
+    if method == "gmm":
+        return np.argmax(gmm_log_prob(z, params), axis=1)
+    d = ((z[:, None, :] - params["centers"][None]) ** 2).sum(-1)
+    return np.argmin(d, axis=1)
 
 
 def _weigh(x: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -144,6 +222,65 @@ def _make_transform(scaler: str, pca: float | int | None, n: int, weights: np.nd
     if pca is not None and n > 1:
         steps.append(("pca", PCA(n_components=pca, svd_solver="full")))
     return Pipeline(steps)
+
+
+Fitted = tuple[np.ndarray, dict[str, np.ndarray], dict[int, float]]
+
+
+def _fit_gmm(z: np.ndarray, k: int | None, k_hi: int, seed: int) -> Fitted:
+    """(labels, parameters, BIC per k): the mixture of lowest BIC over k = 1 .. ``k_hi``
+    (stopping :data:`BIC_PATIENCE` k past the best), or with ``k`` components."""
+    n = len(z)
+    ks = [min(k, n)] if k is not None else list(range(1, k_hi + 1))
+    fits, scores = {}, {}
+    for kk in ks:
+        g = GaussianMixture(
+            kk,
+            covariance_type="diag",
+            n_init=GMM_N_INIT,
+            random_state=seed,
+            reg_covar=GMM_REG_COVAR,
+        ).fit(z)
+        fits[kk], scores[kk] = g, float(g.bic(z))
+        if kk - min(scores, key=scores.get) >= BIC_PATIENCE:
+            break  # BIC rose for BIC_PATIENCE k in a row: past the minimum
+    g = fits[min(scores, key=scores.get)]
+    params = {
+        "weights": np.asarray(g.weights_, float),
+        "means": np.asarray(g.means_, float),
+        "precisions_cholesky": np.asarray(g.precisions_cholesky_, float),
+    }
+    return g.predict(z), params, scores
+
+
+def _fit_kmeans(z: np.ndarray, k: int | None, k_hi: int, seed: int) -> Fitted:
+    """(labels, parameters, silhouette per k): k-means of highest silhouette over
+    k = 2 .. ``k_hi`` (one cluster below :data:`MIN_SILHOUETTE`), or with ``k`` clusters."""
+    n = len(z)
+    ks = [min(k, n)] if k is not None else list(range(2, min(k_hi, n - 1) + 1))
+    fits, scores = {}, {}
+    for kk in ks:
+        km = KMeans(kk, n_init=10, random_state=seed).fit(z)
+        fits[kk] = km
+        if len(set(km.labels_)) > 1:
+            scores[kk] = float(silhouette_score(z, km.labels_))
+    if k is not None:
+        km = fits[ks[0]]
+    elif scores and max(scores.values()) >= MIN_SILHOUETTE:
+        km = fits[max(scores, key=scores.get)]
+    else:
+        km = KMeans(1, n_init=1, random_state=seed).fit(z)
+    return km.labels_, {"centers": np.asarray(km.cluster_centers_, float)}, scores
+
+
+def _fit_hdbscan(z: np.ndarray, min_cluster_size: int | None) -> Fitted:
+    """(labels, no parameters, no scores) of HDBSCAN (all noise: one cluster)."""
+    n = len(z)
+    size = min_cluster_size or max(2, n // 20)
+    labels = HDBSCAN(min_cluster_size=min(size, n), copy=True).fit(z).labels_
+    if np.all(labels < 0):  # all noise: one cluster is the honest answer
+        labels = np.zeros(n, dtype=int)
+    return labels, {}, {}
 
 
 def fit_clusters(
@@ -179,56 +316,24 @@ def fit_clusters(
     z = transform.fit_transform(x)
     distinct = len(np.unique(np.round(z, 9), axis=0))
     k_hi = max(1, min(k_max, distinct))
-    scores: dict[int, float] = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         if n < 2:  # one episode is one cluster, whatever the method
-            clusterer, labels = None, np.zeros(n, dtype=int)
+            labels, params, scores = np.zeros(n, dtype=int), {}, {}
         elif method == "gmm":
-            ks = [min(k, n)] if k is not None else list(range(1, k_hi + 1))
-            fits = {}
-            for kk in ks:
-                g = GaussianMixture(
-                    kk,
-                    covariance_type="diag",
-                    n_init=GMM_N_INIT,
-                    random_state=seed,
-                    reg_covar=GMM_REG_COVAR,
-                ).fit(z)
-                fits[kk], scores[kk] = g, float(g.bic(z))
-                if kk - min(scores, key=scores.get) >= BIC_PATIENCE:
-                    break  # BIC rose for BIC_PATIENCE k in a row: past the minimum
-            best = min(scores, key=scores.get)
-            clusterer = fits[best]
-            labels = clusterer.predict(z)
+            labels, params, scores = _fit_gmm(z, k, k_hi, seed)
         elif method == "kmeans":
-            ks = [min(k, n)] if k is not None else list(range(2, min(k_hi, n - 1) + 1))
-            fits = {}
-            for kk in ks:
-                km = KMeans(kk, n_init=10, random_state=seed).fit(z)
-                fits[kk] = km
-                if len(set(km.labels_)) > 1:
-                    scores[kk] = float(silhouette_score(z, km.labels_))
-            if k is not None:
-                clusterer = fits[ks[0]]
-            elif scores and max(scores.values()) >= MIN_SILHOUETTE:
-                clusterer = fits[max(scores, key=scores.get)]
-            else:
-                clusterer = KMeans(1, n_init=1, random_state=seed).fit(z)
-            labels = clusterer.labels_
+            labels, params, scores = _fit_kmeans(z, k, k_hi, seed)
         else:
-            size = min_cluster_size or max(2, n // 20)
-            clusterer = HDBSCAN(min_cluster_size=min(size, n), copy=True).fit(z)
-            labels = clusterer.labels_
-            if np.all(labels < 0):  # all noise: one cluster is the honest answer
-                labels = np.zeros(n, dtype=int)
+            labels, params, scores = _fit_hdbscan(z, min_cluster_size)
     raw = np.asarray(labels, dtype=int)
     mapping = {old: new for new, old in enumerate(dict.fromkeys(int(v) for v in raw if v >= 0))}
     labels = np.array([mapping.get(int(v), -1) for v in raw], dtype=int)
     centres = np.array([z[labels == c].mean(0) for c in range(len(mapping))])
     centres = centres.reshape(len(mapping), z.shape[1])
+    space = Space.of(transform)
     return ClusterFit(
-        method, tuple(columns), transform, clusterer, labels, len(mapping), scores, centres, mapping
+        method, tuple(columns), space, params, labels, len(mapping), scores, centres, mapping
     )
 
 

@@ -8,30 +8,41 @@ clustered and every cluster is named by the rules of :mod:`evorew.behaviour.nami
 :meth:`LabelModel.apply` labels any feature table with the same boundaries, clusters and names,
 so labels are comparable across runs; :func:`label` does both; :func:`policy_labels` turns
 episode labels into one label per policy (majority vote).
+
+A saved model (:meth:`LabelModel.save`) is one ``.npz`` of plain arrays (scaler, cluster
+parameters, fitted cluster labels and centres) with a JSON header (speed rule, cluster names,
+centroids, explanations, fit metadata); :meth:`LabelModel.load` reads it with
+``allow_pickle=False``, so loading a file never runs code from it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
-import json
 import os
-import pickle
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import sklearn
 
 from evorew.behaviour import naming
-from evorew.behaviour.cluster import ClusterFit, fit_clusters
+from evorew.behaviour.cluster import ClusterFit, Space, fit_clusters
 from evorew.behaviour.features import ID_COLUMNS
 from evorew.behaviour.reference import SHIPPED_POLICY, choose_reference
 from evorew.behaviour.speed import SpeedReference, SpeedRule, fit_speed_rule
-from evorew.io import atomic_write_bytes
+from evorew.io import check_header, load_npz, save_npz
 
-MAGIC = b"EVOREW-LABEL-MODEL\n"
-FORMAT_VERSION = 2
+FORMAT_KIND = "evorew.LabelModel"
+#: 3: arrays and JSON in an ``.npz``; 2 (before): a pickle after a magic line, refused.
+FORMAT_VERSION = 3
+#: The first line of a version-2 file (a pickled model, never loaded).
+OLD_MAGIC = b"EVOREW-LABEL-MODEL\n"
+_REFIT = (
+    "refit it with this evorew: `evorew label RUN --save-model PATH` fits a label model on "
+    "the run RUN and saves it (`evorew label RUN` alone refits and labels the run)"
+)
 LABEL_COLUMNS = ("cluster", "group", "excluded", "label", "label_class", "label_explanation")
 
 
@@ -141,41 +152,113 @@ class LabelModel:
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
-        """Write atomically: a magic line, a JSON header line, then the pickled model."""
-        path = Path(path)
-        header = {"kind": "evorew.LabelModel", "version": FORMAT_VERSION, **self.info}
-        header["names"] = {str(k): v for k, v in self.families.items()}
-        blob = MAGIC + json.dumps(header).encode() + b"\n" + pickle.dumps(self, protocol=5)
-        return atomic_write_bytes(path, blob)
+        """Write atomically as an ``.npz`` of plain arrays with a JSON header (see the module
+        docstring); :meth:`load` reads it back."""
+        header = {
+            "kind": FORMAT_KIND,
+            "version": FORMAT_VERSION,
+            "info": self.info,
+            "speed": _rule_to_json(self.speed),
+            "families": {str(k): v for k, v in self.families.items()},
+            "centroids": {str(k): v for k, v in self.centroids.items()},
+            "explanations": self.explanations,
+            "fit": None,
+        }
+        arrays: dict[str, np.ndarray] = {}
+        if self.fit is not None:
+            header["fit"], arrays = _fit_to_npz(self.fit)
+        return save_npz(path, header, arrays)
 
     @staticmethod
     def load(path: str | os.PathLike) -> LabelModel:
-        """Read a model written by :meth:`save`; a clear :class:`LabelModelError` otherwise."""
+        """Read a model written by :meth:`save`; a clear :class:`LabelModelError` otherwise.
+
+        Only arrays and JSON are read (``allow_pickle=False``): nothing in the file is run. A
+        model saved by an earlier evorew (a pickle) is refused, with how to refit it."""
         path = Path(path)
         if not path.is_file():
             raise LabelModelError(
-                f"no label model at {path}; fit one with `evorew label --save-model`"
+                f"no label model at {path}; fit one with `evorew label RUN --save-model {path}`"
             )
-        data = path.read_bytes()
-        if not data.startswith(MAGIC):
-            raise LabelModelError(f"{path} is not an evorew label model (bad magic line)")
-        try:
-            head, _, body = data[len(MAGIC) :].partition(b"\n")
-            header = json.loads(head.decode())
-        except (UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise LabelModelError(f"{path} has a corrupt header ({e}); refit the model") from e
-        if header.get("version") != FORMAT_VERSION:
+        with open(path, "rb") as f:
+            start = f.read(len(OLD_MAGIC))
+        if start == OLD_MAGIC:
             raise LabelModelError(
-                f"{path} is label model format {header.get('version')}; this evorew reads "
-                f"{FORMAT_VERSION}. Refit the model with this version."
+                f"{path} is a label model of an earlier evorew (format 2, a Python pickle), "
+                f"which this evorew never loads, since loading a pickle can run code; {_REFIT}"
             )
+        if not start.startswith(b"PK"):
+            raise LabelModelError(f"{path} is not an evorew label model (not an .npz file)")
+        header, arrays = load_npz(path, LabelModelError, "label model", _REFIT)
+        check_header(header, FORMAT_KIND, FORMAT_VERSION, path, LabelModelError, _REFIT)
         try:
-            model = pickle.loads(body)
-        except Exception as e:  # a truncated or damaged pickle raises many kinds of errors
-            raise LabelModelError(f"{path} is corrupt or truncated ({e!r}); refit the model") from e
-        if not isinstance(model, LabelModel):
-            raise LabelModelError(f"{path} holds a {type(model).__name__}, not a LabelModel")
-        return model
+            return LabelModel(
+                _rule_from_json(header["speed"]),
+                None if header["fit"] is None else _fit_from_npz(header["fit"], arrays),
+                {int(k): str(v) for k, v in header["families"].items()},
+                {int(k): dict(v) for k, v in header["centroids"].items()},
+                {str(k): str(v) for k, v in header["explanations"].items()},
+                dict(header["info"]),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise LabelModelError(f"{path} is an incomplete label model ({e!r}); {_REFIT}") from e
+
+
+def _rule_to_json(rule: SpeedRule) -> dict[str, Any]:
+    ref = rule.reference
+    return {
+        "reference": {"time_s": ref.time_s, "source": ref.source, "detail": ref.detail},
+        "fast_below": rule.fast_below,
+        "slow_above": rule.slow_above,
+    }
+
+
+def _rule_from_json(d: dict[str, Any]) -> SpeedRule:
+    ref = d["reference"]
+    reference = SpeedReference(float(ref["time_s"]), str(ref["source"]), str(ref["detail"]))
+    return SpeedRule(reference, float(d["fast_below"]), float(d["slow_above"]))
+
+
+#: The arrays of a saved :class:`ClusterFit`: its :class:`Space` fields, fitted labels and
+#: centres; the clusterer's parameters are stored as ``param_<name>``.
+_SPACE_FIELDS = tuple(f.name for f in dataclasses.fields(Space))
+
+
+def _fit_to_npz(fit: ClusterFit) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(JSON part, arrays) of a cluster fit."""
+    meta = {
+        "method": fit.method,
+        "columns": list(fit.columns),
+        "k": fit.k,
+        "scores": {str(k): v for k, v in fit.scores.items()},
+        "mapping": {str(k): v for k, v in fit.mapping.items()},
+        "params": sorted(fit.params),
+    }
+    arrays = {f"space_{n}": getattr(fit.space, n) for n in _SPACE_FIELDS}
+    arrays.update({f"param_{k}": v for k, v in fit.params.items()})
+    arrays.update(labels=fit.labels, centres=fit.centres)
+    return meta, arrays
+
+
+def _fit_from_npz(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> ClusterFit:
+    def arr(name: str, dtype: type) -> np.ndarray:
+        a = arrays[name]
+        if a.dtype.kind not in "biuf":
+            raise ValueError(f"array {name} holds {a.dtype}, not numbers")
+        return a.astype(dtype, copy=False)
+
+    space = Space(*(arr(f"space_{n}", float) for n in _SPACE_FIELDS))
+    return ClusterFit(
+        str(meta["method"]),
+        tuple(str(c) for c in meta["columns"]),
+        space,
+        {str(k): arr(f"param_{k}", float) for k in meta["params"]},
+        arr("labels", int),
+        int(meta["k"]),
+        {int(k): float(v) for k, v in meta["scores"].items()},
+        arr("centres", float),
+        {int(k): int(v) for k, v in meta["mapping"].items()},
+    )
 
 
 def fit_label_model(

@@ -22,7 +22,6 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import adjusted_rand_score, silhouette_score
 
-from evorew.behaviour.cluster import feature_matrix
 from evorew.behaviour.features import features
 from evorew.behaviour.model import LabelModel, fit_label_model
 from evorew.behaviour.reference import BASELINE_COLUMN
@@ -68,7 +67,7 @@ def evaluate(model: LabelModel, df: pd.DataFrame) -> dict[str, float]:
     res["ari_group"] = float(adjusted_rand_score(truth, groups))
     res["ari_label"] = float(adjusted_rand_score(truth, pred))
     res["name_accuracy"] = float(np.mean(pred == truth))
-    z = model.fit.transform.transform(feature_matrix(df[used], model.fit.columns))
+    z = model.fit.embed(df[used])
     ok = 1 < len(set(clusters)) < len(z)
     res["silhouette"] = float(silhouette_score(z, clusters)) if ok else float("nan")
     for b in sorted(set(df["behaviour"])):

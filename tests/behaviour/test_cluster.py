@@ -79,3 +79,48 @@ def test_nan_features_are_filled_not_fatal(zoo_fit):
     assert np.all(x[never, j] == zoo_fit.loc[never, "duration"])
     with pytest.raises(KeyError, match="lacks columns"):
         feature_matrix(zoo_fit.drop(columns=["twist"]))
+
+
+@pytest.mark.parametrize("scaler, pca", [("standard", None), ("robust", 0.95)])
+def test_the_fit_as_arrays_assigns_exactly_as_scikit_learn(zoo_fit, zoo_test, scaler, pca):
+    """The saved form (plain arrays) maps features and assigns clusters with the arithmetic of
+    the scikit-learn pipeline and mixture it was fitted with: the same floats, not just close."""
+    from sklearn.decomposition import PCA
+    from sklearn.mixture import GaussianMixture
+    from sklearn.preprocessing import RobustScaler, StandardScaler
+
+    from evorew.behaviour.cluster import FEATURE_WEIGHTS, GMM_REG_COVAR, gmm_log_prob
+
+    fit = fit_clusters(zoo_fit, "gmm", k=4, seed=0, scaler=scaler, pca=pca)
+    x_fit, x_new = feature_matrix(zoo_fit), feature_matrix(zoo_test)
+    w = np.array([FEATURE_WEIGHTS.get(c, 1.0) for c in fit.columns])
+    sk = (StandardScaler() if scaler == "standard" else RobustScaler()).fit(x_fit)
+    z_fit = sk.transform(x_fit) * w
+    if pca is not None:
+        p = PCA(n_components=pca, svd_solver="full").fit(z_fit)
+        z_new = p.transform(sk.transform(x_new) * w)
+    else:
+        z_new = sk.transform(x_new) * w
+    assert np.array_equal(fit.space.transform(x_new), z_new)
+    g = GaussianMixture(
+        4, covariance_type="diag", n_init=30, random_state=0, reg_covar=GMM_REG_COVAR
+    )
+    g.fit(fit.space.transform(x_fit))
+    params = {
+        "weights": g.weights_,
+        "means": g.means_,
+        "precisions_cholesky": g.precisions_cholesky_,
+    }
+    assert np.array_equal(gmm_log_prob(z_new, params), g._estimate_weighted_log_prob(z_new))
+    assert np.array_equal(np.argmax(gmm_log_prob(z_new, params), 1), g.predict(z_new))
+
+
+def test_kmeans_assigns_the_nearest_centre_as_scikit_learn(zoo_fit, zoo_test):
+    from sklearn.cluster import KMeans
+
+    fit = fit_clusters(zoo_fit, "kmeans", k=5, seed=0)
+    km = KMeans(5, n_init=10, random_state=0).fit(fit.space.transform(feature_matrix(zoo_fit)))
+    z = fit.embed(zoo_test)
+    assert np.array_equal(fit.params["centers"], km.cluster_centers_)
+    want = np.array([fit.mapping[int(r)] for r in km.predict(z)])
+    assert np.array_equal(fit.predict(zoo_test), want)

@@ -168,3 +168,62 @@ def test_save_load_roundtrip_and_corrupt_files(zoo_model, zoo_test, tmp_path):
     with pytest.raises(LabelModelError, match="no label model"):
         LabelModel.load(tmp_path / "missing.label")
     assert not list(tmp_path.glob("*.tmp"))
+
+
+class _Payload:
+    """Unpickling this runs ``Path.touch(marker)``: what a crafted model file could carry."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        import pathlib
+
+        return (pathlib.Path.touch, (self.marker,))
+
+
+def test_a_file_carrying_a_pickle_is_refused_without_running_it(zoo_model, tmp_path):
+    """Loading a label model never unpickles: a crafted file (the old format's magic line and
+    header before a pickle, a bare pickle, or an .npz whose entry is a pickled object array)
+    is refused, and the code it carries does not run."""
+    import json
+    import pickle
+
+    from evorew.behaviour.model import OLD_MAGIC
+    from evorew.io import HEADER_KEY
+
+    marker = tmp_path / "ran"
+    payload = pickle.dumps(_Payload(marker))
+    pickle.loads(payload)  # the payload works: unpickling it makes the marker
+    assert marker.is_file()
+    marker.unlink()
+    old = tmp_path / "old.label"
+    old.write_bytes(OLD_MAGIC + json.dumps({"version": 2}).encode() + b"\n" + payload)
+    with pytest.raises(LabelModelError, match=r"earlier evorew.*evorew label RUN --save-model"):
+        LabelModel.load(old)
+    bare = tmp_path / "bare.label"
+    bare.write_bytes(payload)
+    with pytest.raises(LabelModelError, match="not an evorew label model"):
+        LabelModel.load(bare)
+    path = zoo_model.save(tmp_path / "m.label")
+    with np.load(path) as z:
+        entries = {k: z[k] for k in z.files}
+    entries["labels"] = np.array([_Payload(marker)], dtype=object)
+    crafted = tmp_path / "crafted.label"
+    with open(crafted, "wb") as f:
+        np.savez(f, **entries)
+    with pytest.raises(LabelModelError, match="corrupt or truncated"):
+        LabelModel.load(crafted)
+    assert not marker.exists()
+    assert HEADER_KEY in entries
+
+
+def test_another_kind_or_version_is_refused_with_how_to_refit(zoo_model, tmp_path):
+    from evorew.io import save_npz
+
+    save_npz(tmp_path / "ck.label", {"kind": "evorew.ppo.Checkpoint", "version": 1}, {})
+    with pytest.raises(LabelModelError, match="not an evorew.LabelModel"):
+        LabelModel.load(tmp_path / "ck.label")
+    save_npz(tmp_path / "v9.label", {"kind": "evorew.LabelModel", "version": 9}, {})
+    with pytest.raises(LabelModelError, match=r"version 9; this evorew reads version 3: refit"):
+        LabelModel.load(tmp_path / "v9.label")
