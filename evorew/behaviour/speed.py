@@ -29,18 +29,13 @@ import dataclasses
 import numpy as np
 
 #: Factors of the reference time that bound the two zones where the boundary is searched: a pour
-#: within ``ZONE[0]`` of the reference is always base, one beyond ``ZONE[1]`` always fast / slow.
-#: Set on the zoo's development splits (seeds 100/101, in-range and ranges widened by 0.5):
-#: scripted fast pours reach the target at 0.49-0.62 x the base pours' median, base pours at
-#: 0.85-1.25 x and slow pours at 1.4-2.0 x; the paper's fast / slow pair (5.5 / 7.5 s) lies
-#: 1.17 x on either side of its middle, inside the zones too.
+#: within ``ZONE[0]`` of the reference is always base, one beyond ``ZONE[1]`` always fast / slow
+#: (how they were chosen: BENCHMARKS.md, "Where the labeller's constants come from").
 ZONE = (1.1, 1.8)
 #: Weight of an empty stretch at a zone's outer end with no pour beyond it (see
 #: :func:`boundary`): it has pours on one side only, so it beats a gap between two groups only
-#: when it is twice as wide. On the synthetic zoo (tests/behaviour/synth.py) fast pours reach
-#: the target at 0.71-0.75 x the base pours' median, 0.19 (log) from the base group but 0.25 from
-#: the zone's outer end; with no faster group, a base pour 12 % faster than the reference must
-#: not be split off by a 2 % gap to its neighbour.
+#: when it is twice as wide; with no faster (slower) group, a small gap inside the base group
+#: must not split it.
 OPEN_STRETCH_WEIGHT = 0.5
 LABELS = ("fast pour", "base pour", "slow pour")
 #: Where a reference comes from, in the order they are tried (``given``: passed by the caller).

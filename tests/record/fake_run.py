@@ -120,7 +120,8 @@ CANDIDATES = (
 
 
 def make_run(root: Path, n_episodes: int = 2, T: int = 60, P: int = 8, n_updates: int = 5) -> Path:
-    """Write a small run store under ``root / "run"`` (layout of notes/common.md); returns it."""
+    """Write a small run store under ``root / "run"`` (the layout of
+    :mod:`evorew.search.store`); returns it."""
     run = Path(root) / "run"
     run.mkdir(parents=True)
     config = {
