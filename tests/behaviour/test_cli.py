@@ -113,3 +113,23 @@ def test_pours_are_fast_against_the_baseline_configuration_and_the_report_says_s
     line = speed_reference(load_run(alone))
     assert "the median pour of this run" in line
     assert "Skipped: baseline configuration: no episode of the baseline configuration" in line
+
+
+def test_a_run_another_process_drives_is_not_relabelled(tmp_path, capsys):
+    """Labels are written under the run's lock: while a live driver holds it, `evorew label`
+    refuses and leaves the table as it was."""
+    import subprocess
+    import sys
+
+    run = make_run(tmp_path, n_eps=1)
+    before = (run / "candidates.parquet").read_bytes()
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (run / "driver.lock").write_text(f"{sleeper.pid}\n")
+        assert run_cli(run) == 2
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    assert f"being run by process {sleeper.pid}" in capsys.readouterr().err
+    assert (run / "candidates.parquet").read_bytes() == before
+    assert not (run / "labels.parquet").exists()

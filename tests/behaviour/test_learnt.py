@@ -132,3 +132,24 @@ def test_the_learnt_grid_is_named_as_the_rubric_says():
             assert rate[cid] >= 0.5, (cid, row["label_explanation"])
         elif cid in rate:
             assert rate[cid] <= 0.5, (cid, row["label_explanation"])
+
+
+@pytest.mark.slow
+def test_the_committed_labels_are_recomputed_identically_from_the_committed_features(tmp_path):
+    """The quick result's labels (episodes and policies) come out the same from its committed
+    features, fitted anew and through a saved and reloaded label model."""
+    from evorew.behaviour.model import LabelModel
+
+    feats, task = _quick_episodes_or_skip()
+    committed = feats[["candidate", "label", "label_class"]]
+    feats = feats.drop(columns=["label", "label_class"])
+    model = fit_label_model(feats, task=task)
+    out = model.apply(feats)
+    assert out["label"].tolist() == committed["label"].tolist()
+    assert out["label_class"].tolist() == committed["label_class"].tolist()
+    back = LabelModel.load(model.save(tmp_path / "quick.label"))
+    pd.testing.assert_frame_equal(back.apply(feats), out)
+    cands = pd.read_csv(QUICK_RESULTS / "candidates.csv")
+    done = cands[cands["status"] == "done"].set_index("candidate")
+    pol = policy_labels(out).set_index("candidate")
+    assert pol.loc[done.index, "label"].tolist() == done["label"].tolist()

@@ -105,3 +105,25 @@ def test_weights_from_a_table_row_in_the_named_order():
         RewardWeights.from_row({"w_t": 1.0, "w_e": 0.0})
     with pytest.raises(ValueError, match="w_t must be > 0"):
         RewardWeights.from_row({"w_a": 1.0, "w_t": 0.0, "w_e": 0.0})
+
+
+def test_the_planner_marks_the_baseline_configuration():
+    import pandas as pd
+
+    from evorew.search.config import SearchConfig
+    from evorew.search.plan import baseline_mask, plan_generation, plan_grid
+    from evorew.search.store import empty_table
+
+    config = SearchConfig(seeds=(0, 1))
+    rows, _, _ = plan_grid(config)
+    marked = [r["candidate"] for r in rows if r["baseline"]]
+    assert marked == ["grid_t2_e2_s0", "grid_t2_e2_s1"]  # the centre, every seed
+    assert all(RewardWeights.from_row(r) == config.baseline for r in rows if r["baseline"])
+    want = [r["baseline"] for r in rows]
+    assert baseline_mask(config, "grid", pd.DataFrame(rows)).tolist() == want
+    no_centre = SearchConfig(grid_z=(-1.0, 1.0))
+    assert not any(r["baseline"] for r in plan_grid(no_centre)[0])
+    gen0, _ = plan_generation(config, 0, empty_table(), {})
+    assert [r["baseline"] for r in gen0] == [True] + [False] * (config.population - 1)
+    table = pd.DataFrame(gen0)
+    assert baseline_mask(config, "explore", table).tolist() == table["baseline"].tolist()

@@ -104,3 +104,41 @@ def test_create_from_a_config_dataclass_round_trips(tmp_path):
     RunStore.create(tmp_path / "r", cfg)
     meta = RunStore.open(tmp_path / "r").meta
     assert meta["mode"] == "grid" and from_dict(SearchConfig, meta["config"]) == cfg
+
+
+def test_labels_are_written_under_the_runs_lock_with_its_typing(tmp_path):
+    store = RunStore.create(tmp_path / "r", {}, "grid")
+    store.add_candidates(
+        [{"candidate": "c0", "status": "done"}, {"candidate": "c1", "status": "failed"}]
+    )
+    episodes = pd.DataFrame({"candidate": ["c0"], "episode": [0], "label": ["base pour"]})
+    labels = {
+        "c0": {"label": "base pour", "label_class": "original", "label_agreement": 1},
+        "c1": {"label": "", "label_agreement": float("nan")},
+    }
+    rule = {"speed_rule": "reference 3.40 s", "reference_notes": []}
+    with pytest.raises(StoreError, match="under the run's lock"):
+        store.write_labels(episodes, labels, rule)
+    assert not (tmp_path / "r" / "labels.parquet").exists()
+    with store.driving():
+        with store.driving():  # re-entrant: the inner one keeps the lock
+            assert store.driven
+        assert store.driven and (tmp_path / "r" / "driver.lock").is_file()
+        store.write_labels(episodes, labels, rule)
+    assert not store.driven and not (tmp_path / "r" / "driver.lock").exists()
+    table = RunStore.open(tmp_path / "r").candidates().set_index("candidate")
+    assert table["label_agreement"].dtype == "float64" and table.at["c0", "label_agreement"] == 1
+    assert table.at["c0", "label_class"] == "original" and table.at["c1", "label"] == ""
+    pd.testing.assert_frame_equal(store.episode_labels(), episodes)
+    assert store.label_rule() == rule
+
+
+def test_skill_links_merge_per_library(tmp_path):
+    store = RunStore.create(tmp_path / "r", {}, "grid")
+    assert store.skill_links() == {}
+    store.link_skills(tmp_path / "lib", {"c0": "base-pour--r--c0"})
+    store.link_skills(tmp_path / "lib", {"c1": "mixing--r--c1"})
+    lib = str((tmp_path / "lib").resolve())
+    assert store.skill_links() == {lib: {"c0": "base-pour--r--c0", "c1": "mixing--r--c1"}}
+    (tmp_path / "r" / "skills.json").write_text("{broken")
+    assert store.skill_links() == {}
