@@ -10,6 +10,7 @@ evorew record | review RUN  write rerun recordings, open them in the viewer
 evorew report RUN           write the run's report (Markdown + HTML)
 evorew skills [export] RUN  list a run's skills, export them into a skill library
 evorew play SKILL_DIR       run an exported skill in the task
+evorew --version            evorew's version and those of the libraries that change results
 """
 
 from __future__ import annotations
@@ -74,9 +75,27 @@ def _cmd_demo(args) -> int:
     return demo.run_demo(args.out, args.profile, args.set)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: :func:`evorew.versions.version_text` (read only when asked for)."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from evorew.versions import version_text
+
+        print(version_text())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="evorew", description="Evolutionary reward search with automatic behaviour labelling."
+    )
+    parser.add_argument(
+        "--version",
+        action=_VersionAction,
+        help="print evorew's version and those of the libraries that change results, and exit",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _demo_parser(sub)
@@ -94,6 +113,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:  # answered before building the parser imports mujoco and jax
+        from evorew.versions import version_text
+
+        print(version_text())
+        return 0
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

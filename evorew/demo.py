@@ -6,25 +6,19 @@ recorded to rerun and reported. It resumes if the run directory already holds a 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import time
-from importlib import resources
 from pathlib import Path
+
+from evorew import resources
 
 PROFILES = ("demo",)
 
 
 def profile_path(name: str) -> Path:
-    """Path of an embedded config profile (``evorew/configs/<name>.toml``)."""
-    path = Path(str(resources.files("evorew") / "configs" / f"{name}.toml"))
-    if not path.exists():
-        known = sorted(p.stem for p in path.parent.glob("*.toml"))
-        raise FileNotFoundError(
-            f"no embedded profile {name!r}; choose from {known}, "
-            "or pass a config file to `evorew grid --config FILE`"
-        )
-    return path
+    """Path of an embedded config profile (``evorew/configs/<name>.toml``, found through the
+    package: :func:`evorew.resources.profile`)."""
+    return resources.profile(name)
 
 
 def finish_run(run_dir: str | Path, storyboards: bool | None = None, live=None) -> dict:
@@ -107,19 +101,17 @@ def run_demo(out: str, profile: str = "demo", overrides: list[str] | tuple = ())
     """Run (or resume) the demo into ``out``; prints where the report and recordings are."""
     from evorew.config import ConfigError, load_config
     from evorew.search.config import SearchConfig
+    from evorew.search.loop import resolve_init_from
 
     run_dir = Path(out)
     started = (run_dir / "run.json").exists()
     try:
         config = None if started else load_config(SearchConfig, profile_path(profile), overrides)
+        # the profile's init_from (assets/baseline_pour.npz) is the shipped policy, from any cwd
+        config = config and resolve_init_from(config)
     except (ConfigError, FileNotFoundError, ValueError) as e:
         print(f"evorew demo: {e}")
         return 2
-    if config is not None and config.init_from and not Path(config.init_from).exists():
-        # the embedded profile names the repository's assets/: find them from any directory
-        repo = Path(__file__).resolve().parents[1]
-        if (repo / config.init_from).exists():
-            config = dataclasses.replace(config, init_from=str(repo / config.init_from))
     if started:
         print(f"{run_dir} holds a started run: resuming it (delete it to start afresh)")
     times = run_pipeline(run_dir, config, resume=started, storyboards=renderable(run_dir, config))

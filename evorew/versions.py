@@ -58,6 +58,10 @@ def source_commit() -> str:
         return out.stdout.strip() if out.returncode == 0 else ""
 
     try:
+        # an installed package's folder may sit inside some other checkout (a venv in it)
+        top = git("rev-parse", "--show-toplevel")
+        if not top or Path(top).resolve() != root:
+            return ""
         sha = git("rev-parse", "HEAD")
         if not sha:
             return ""
@@ -67,6 +71,16 @@ def source_commit() -> str:
     return f"{sha}-dirty" if dirty else sha
 
 
+def version_text() -> str:
+    """What ``evorew --version`` prints: evorew's version, then every version a run records
+    (:func:`library_versions`) and the source commit when evorew runs from a git checkout."""
+    versions = library_versions()
+    lines = [f"evorew {versions.pop('evorew')}"]
+    lines += [f"  {k:14s} {v}" for k, v in versions.items()]
+    if commit := source_commit():
+        lines.append(f"  {'commit':14s} {commit}")
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
-    for k, v in library_versions().items():
-        print(f"{k:14s} {v}")
+    print(version_text())

@@ -80,13 +80,11 @@ result.metrics[["update", "env_steps", "return", "poured_fraction", "steps_per_s
     ("md", "## The shipped baseline: the controlled pour PPO learnt from upright"),
     (
         "code",
-        """from pathlib import Path
-
-import evorew
-from evorew.behaviour.rubric import checks
+        """from evorew.behaviour.rubric import checks
 from evorew.ppo.checkpoint import Checkpoint
+from evorew.resources import asset
 
-shipped = Path(evorew.__file__).resolve().parents[1] / "assets" / "baseline_pour.npz"
+shipped = asset("baseline_pour.npz")  # found through the package, from any directory
 baseline = evaluate.evaluate(
     Checkpoint.load(shipped).policy(), n_episodes=1, seed=123, config=task, source="baseline"
 )[0]

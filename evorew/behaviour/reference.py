@@ -32,11 +32,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from evorew import resources
 from evorew.behaviour.speed import SpeedReference
 from evorew.io import atomic_write_bytes
 
-#: The shipped baseline policy (a PPO checkpoint) and its stored time to target next to it.
-SHIPPED_POLICY = Path(__file__).resolve().parents[2] / "assets" / "baseline_pour.npz"
+#: The shipped baseline policy (a PPO checkpoint) and its stored time to target next to it,
+#: found through the package (installed or a checkout: :func:`evorew.resources.asset`).
+SHIPPED_POLICY = resources.asset("baseline_pour.npz")
 REFERENCE_KIND = "evorew.SpeedReference"
 REFERENCE_VERSION = 1
 #: Evaluation of the measurement: the search's default evaluation episodes and seed.

@@ -113,9 +113,10 @@ class SearchConfig:
     evaluation episodes, hit a physics divergence (the env resets those; a few are tolerated)."""
     init_from: str = ""
     """A policy checkpoint (``candidates/<id>/checkpoint.npz`` of any run, or
-    ``assets/baseline_pour.npz``) that every candidate without a parent starts from and
-    fine-tunes for the full ``ppo.total_env_steps``: reward mutation around a learnt pour
-    instead of from scratch. Empty trains from scratch (the paper's setup)."""
+    ``assets/baseline_pour.npz``: the shipped one from any directory, unless a file of that
+    name is there; :func:`evorew.resources.resolve`) that every candidate without a parent
+    starts from and fine-tunes for the full ``ppo.total_env_steps``: reward mutation around a
+    learnt pour instead of from scratch. Empty trains from scratch (the paper's setup)."""
     backend: str = "ppo"
     """Trainer/evaluator: ``ppo`` (the real JAX PPO on the MuJoCo task) or ``fake`` (tests)."""
     budget: BudgetConfig = BudgetConfig()

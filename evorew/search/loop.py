@@ -19,6 +19,7 @@ from typing import Any
 
 import pandas as pd
 
+from evorew import resources
 from evorew.config import from_dict, to_dict
 from evorew.search.config import BudgetConfig, SearchConfig
 from evorew.search.executors import (
@@ -100,16 +101,16 @@ def _job(store: RunStore, cid: str, row: pd.Series, config: SearchConfig) -> Can
 
 
 def resolve_init_from(config: SearchConfig) -> SearchConfig:
-    """``config`` with ``init_from`` made absolute, after checking it is a loadable policy
-    checkpoint (a clear error naming the file otherwise)."""
+    """``config`` with ``init_from`` made absolute (``assets/<name>``: the file evorew ships,
+    :func:`evorew.resources.resolve`), after checking it is a loadable policy checkpoint (a
+    clear error naming the file otherwise)."""
     if not config.init_from:
         return config
-    path = Path(config.init_from).expanduser().resolve()
-    if not path.is_file():
-        raise ValueError(
-            f"init_from: no checkpoint at {path}; give a path to a policy "
-            "checkpoint (e.g. RUN/candidates/<id>/checkpoint.npz) or leave it empty"
-        )
+    kind = "a policy checkpoint (e.g. RUN/candidates/<id>/checkpoint.npz), or leave it empty"
+    try:  # a user's file wins; assets/<name> is the shipped one (evorew.resources)
+        path = resources.resolve(config.init_from, "init_from", kind)
+    except FileNotFoundError as e:
+        raise ValueError(str(e)) from None
     if config.backend == "ppo":
         from evorew.ppo.checkpoint import Checkpoint
 
