@@ -5,8 +5,10 @@ them there in an installed package, and at ``assets/`` in a source checkout."""
 
 from setuptools import find_namespace_packages, setup
 
+PACKAGES = find_namespace_packages(include=["evorew*"], exclude=["*__pycache__*"])
+
 setup(
-    packages=[*find_namespace_packages(include=["evorew*"], exclude=["*__pycache__*"]), "evorew.assets"],
+    packages=[*PACKAGES, "evorew.assets"],
     package_dir={"evorew.assets": "assets"},
     package_data={"evorew": ["configs/*.toml"], "evorew.assets": ["*"]},
 )
