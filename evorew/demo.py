@@ -7,23 +7,17 @@ directory already holds a started run.
 
 from __future__ import annotations
 
-import dataclasses
-from importlib import resources
 from pathlib import Path
+
+from evorew import resources
 
 PROFILES = ("demo",)
 
 
 def profile_path(name: str) -> Path:
-    """Path of an embedded config profile (``evorew/configs/<name>.toml``)."""
-    path = Path(str(resources.files("evorew") / "configs" / f"{name}.toml"))
-    if not path.exists():
-        known = sorted(p.stem for p in path.parent.glob("*.toml"))
-        raise FileNotFoundError(
-            f"no embedded profile {name!r}; choose from {known}, "
-            "or pass a config file to `evorew grid --config FILE`"
-        )
-    return path
+    """Path of an embedded config profile (``evorew/configs/<name>.toml``, found through the
+    package: :func:`evorew.resources.profile`)."""
+    return resources.profile(name)
 
 
 def run_demo(out: str, profile: str = "demo", overrides: list[str] | tuple = ()) -> int:
@@ -31,19 +25,17 @@ def run_demo(out: str, profile: str = "demo", overrides: list[str] | tuple = ())
     from evorew.config import ConfigError, load_config
     from evorew.pipeline import renderable, run_pipeline
     from evorew.search.config import SearchConfig
+    from evorew.search.loop import resolve_init_from
 
     run_dir = Path(out)
     started = (run_dir / "run.json").exists()
     try:
         config = None if started else load_config(SearchConfig, profile_path(profile), overrides)
+        # the profile's init_from (assets/baseline_pour.npz) is the shipped policy, from any cwd
+        config = config and resolve_init_from(config)
     except (ConfigError, FileNotFoundError, ValueError) as e:
         print(f"evorew demo: {e}")
         return 2
-    if config is not None and config.init_from and not Path(config.init_from).exists():
-        # the embedded profile names the repository's assets/: find them from any directory
-        repo = Path(__file__).resolve().parents[1]
-        if (repo / config.init_from).exists():
-            config = dataclasses.replace(config, init_from=str(repo / config.init_from))
     if started:
         print(f"{run_dir} holds a started run: resuming it (delete it to start afresh)")
     times = run_pipeline(run_dir, config, resume=started, storyboards=renderable(run_dir, config))
