@@ -2,8 +2,10 @@
 
 Modules: ``config`` (PPOConfig), ``networks`` (actor/critic MLPs, Gaussian policy), ``normalize``
 (running statistics, reward scaling), ``losses`` (GAE, clipped surrogate), ``learner`` (the
-jitted, vmapped act and update), ``train`` (the rollout loop), ``checkpoint`` (saved policies),
-``dmc`` (a dm_control suite VecEnv for validation; import it from ``evorew.ppo.dmc``).
+jitted act and update, mapped over the population), ``acting`` (the VecEnv protocol, rollout
+collection, episode bookkeeping), ``train`` (the training loop),
+``checkpoint`` (saved policies), ``dmc`` (a dm_control suite VecEnv for validation; import it
+from ``evorew.ppo.dmc``).
 """
 
 from evorew.ppo.config import PPOConfig
@@ -12,7 +14,7 @@ _LAZY = {
     "Checkpoint": "evorew.ppo.checkpoint",
     "CheckpointError": "evorew.ppo.checkpoint",
     "TrainResult": "evorew.ppo.train",
-    "VecEnv": "evorew.ppo.train",
+    "VecEnv": "evorew.ppo.acting",
     "train_population": "evorew.ppo.train",
 }
 

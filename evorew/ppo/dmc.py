@@ -1,4 +1,4 @@
-"""A :class:`~evorew.ppo.train.VecEnv` over N dm_control suite environments (validation tasks).
+"""A :class:`~evorew.ppo.acting.VecEnv` over N dm_control suite environments (validation tasks).
 
 Observations are the task's observation dict flattened in spec order, plus the time fraction
 ``t / episode_steps`` as the last entry. Episodes have exactly ``episode_steps`` control steps
@@ -30,7 +30,7 @@ class DMCVecEnv:
         domain: str,
         task: str,
         num_envs: int,
-        seed: int = 0,
+        seed: int | np.ndarray = 0,
         episode_steps: int = DEFAULT_EPISODE_STEPS,
     ):
         from dm_control import suite
@@ -43,9 +43,9 @@ class DMCVecEnv:
             suite.load(
                 domain,
                 task,
-                task_kwargs={"random": np.random.RandomState(seed + i), "time_limit": float("inf")},
+                task_kwargs={"random": np.random.RandomState(s), "time_limit": float("inf")},
             )
-            for i in range(num_envs)
+            for s in _seeds(seed, num_envs)
         ]
         spec = self._envs[0].action_spec()
         self._lo = np.asarray(spec.minimum, np.float64)
@@ -65,10 +65,11 @@ class DMCVecEnv:
         parts = [np.asarray(observation[k], np.float64).ravel() for k in self._keys]
         return np.concatenate([*parts, [self._t[i] / self.episode_steps]]).astype(np.float32)
 
-    def reset(self, seed: int) -> np.ndarray:
-        """Reseed every env (env i with ``seed + i``) and start new episodes: [N, obs_dim]."""
-        for i, env in enumerate(self._envs):
-            env.task.random.seed(seed + i)
+    def reset(self, seed: int | np.ndarray) -> np.ndarray:
+        """Reseed every env (env i with ``seed + i``, or ``seed[i]`` given [N] seeds) and start
+        new episodes: [N, obs_dim]."""
+        for i, (env, s) in enumerate(zip(self._envs, _seeds(seed, self.num_envs), strict=True)):
+            env.task.random.seed(s)
             self._t[i] = 0
             self._obs[i] = self._flat(i, env.reset().observation)
         return self._obs.copy()
@@ -98,10 +99,16 @@ class DMCVecEnv:
         return self._obs.copy(), terms, done, info
 
 
+def _seeds(seed: int | np.ndarray, n: int) -> list[int]:
+    from evorew.ppo.acting import per_sim_seeds
+
+    return [int(s) % 2**32 for s in per_sim_seeds(seed, n)]  # RandomState takes 32-bit seeds
+
+
 def make_dmc(
     domain: str = "cartpole", task: str = "balance", episode_steps: int = DEFAULT_EPISODE_STEPS
 ):
-    """A ``make_env(num_envs, seed)`` factory for :func:`evorew.ppo.train.train_population`."""
+    """A ``make_env(num_envs, seeds)`` factory for :func:`evorew.ppo.train.train_population`."""
     return lambda num_envs, seed: DMCVecEnv(domain, task, num_envs, seed, episode_steps)
 
 

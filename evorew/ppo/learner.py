@@ -1,10 +1,11 @@
 """The pure core of population PPO: member state, the acting function and the update.
 
-Every function here works on ONE member; :func:`make_act` and :func:`make_update` ``jax.vmap``
-them over a leading population axis ``P`` and ``jax.jit`` the result, so a whole population acts
-in one call per control step and updates in one call per rollout. Reward weights enter the
-update as a traced ``[P, 3]`` array, so one compilation serves any weights. The jitted functions
-are cached per config, so repeated training calls with one config compile once per shape.
+Every function here works on ONE member; :func:`make_act` and :func:`make_update` map them over
+a leading population axis ``P`` with :func:`population_map` and ``jax.jit`` the result, so a
+whole population acts in one call per control step and updates in one call per rollout. Reward
+weights enter the update as a traced ``[P, 3]`` array, so one compilation serves any weights.
+The jitted functions are cached per config, so repeated training calls with one config compile
+once per shape.
 """
 
 from __future__ import annotations
@@ -92,6 +93,25 @@ def init_member(
     )
 
 
+def population_map(member: Callable) -> Callable:
+    """``member`` (one member's arrays in, a pytree out) applied to each member of stacked
+    ``[P, ...]`` arguments, outputs stacked ``[P, ...]``.
+
+    ``jax.lax.map``, a loop over P inside the compiled function, rather than ``jax.vmap``: the
+    loop body is compiled once for ONE member's shapes, so a member's numbers are bit for bit the
+    same whatever P and wherever it sits. Under ``vmap`` XLA compiles each population size
+    differently (batched matrix products, other reduction orders): one member's parameters after
+    one update moved by up to 4.8e-7 from P = 1 to P = 2 and 3e-8 from P = 2 to P = 16, and
+    training amplifies such last-bit differences into another policy. BENCHMARKS.md ("A seed
+    fixes a candidate") measures what the loop costs.
+    """
+
+    def mapped(*args):
+        return jax.lax.map(lambda a: member(*a), args)
+
+    return mapped
+
+
 def _norm_obs(config: PPOConfig, stats: RunningStats, obs: jax.Array) -> jax.Array:
     obs = obs.astype(jnp.float32)
     return normalize(stats, obs, config.obs_clip) if config.normalize_obs else obs
@@ -114,13 +134,13 @@ def make_act(config: PPOConfig) -> Callable:
         v = networks.critic(params, obs, config.activation)
         return jnp.clip(a, -1.0, 1.0), a, logp, v, obs, key
 
-    return jax.jit(jax.vmap(member))
+    return jax.jit(population_map(member))
 
 
 @functools.lru_cache(maxsize=16)
 def make_normalize(config: PPOConfig) -> Callable:
     """Jitted ``norm(obs_stats, raw_obs [P, E, D]) -> [P, E, D]``."""
-    return jax.jit(jax.vmap(lambda s, o: _norm_obs(config, s, o)))
+    return jax.jit(population_map(lambda s, o: _norm_obs(config, s, o)))
 
 
 def member_update(
@@ -200,4 +220,4 @@ def member_update(
 @functools.lru_cache(maxsize=16)
 def make_update(config: PPOConfig) -> Callable:
     """Jitted ``update(states [P], rollouts [P], weights [P, 3]) -> (states, metrics [P, ...])``."""
-    return jax.jit(jax.vmap(lambda s, r, w: member_update(config, s, r, w)))
+    return jax.jit(population_map(lambda s, r, w: member_update(config, s, r, w)))

@@ -1,7 +1,7 @@
 """Actor and critic MLPs as plain jax pytrees, and the state-independent Gaussian policy.
 
 Plain pytrees (nested dicts/lists of arrays) rather than flax: flax is not a dependency, the
-networks are two small MLPs, and a plain pytree is trivially vmapped over population members,
+networks are two small MLPs, and a plain pytree is trivially mapped over population members,
 stacked, sliced and saved to ``.npz`` by path name.
 
 Parameters: ``{"actor": {"mlp": [layer...], "log_std": [A]}, "critic": {"mlp": [layer...]}}`` with

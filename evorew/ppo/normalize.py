@@ -1,8 +1,9 @@
 """Running statistics for observation normalisation and return-based reward scaling.
 
-Pure functions over a :class:`RunningStats` tuple; per member by vmapping. The mean and variance
-are combined batch by batch with Chan et al.'s parallel form of Welford's algorithm, so after any
-sequence of updates they equal ``np.mean`` / ``np.var`` (population variance) of all samples seen.
+Pure functions over one member's :class:`RunningStats` tuple (the learner maps them over the
+population). The mean and variance are combined batch by batch with Chan et al.'s parallel form
+of Welford's algorithm, so after any sequence of updates they equal ``np.mean`` / ``np.var``
+(population variance) of all samples seen.
 """
 
 from __future__ import annotations

@@ -1,8 +1,15 @@
 """Train a population of PPO policies in lockstep against one numpy :class:`VecEnv`.
 
-The loop is the impure edge: per control step it calls ONE jitted acting function for the whole
-population and steps the env (physics in numpy/MuJoCo on the CPU); per rollout it calls ONE jitted,
-vmapped update. Episode bookkeeping, metrics, callbacks and the progress bar live here.
+The loop is the impure edge around the pure core of :mod:`evorew.ppo.learner`: each update
+collects a rollout (:func:`evorew.ppo.acting.collect_rollout`: one jitted acting call for the
+whole population per control step, the physics in numpy/MuJoCo on the CPU), runs ONE jitted
+population update, does the episode bookkeeping (:class:`evorew.ppo.acting.EpisodeTracker`),
+assembles the metrics rows (:func:`metric_rows`) and feeds the callback and the progress bar.
+
+A member's result depends on its own seed, weights, init and the config only: its simulations
+are seeded one by one from (member seed, env index) (:func:`evorew.ppo.acting.env_seeds`), its
+keys come from its own seed, and the learner maps the member functions over the population (see
+:mod:`evorew.ppo.learner`), so a candidate trains the same alone or in any population.
 """
 
 from __future__ import annotations
@@ -10,17 +17,24 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from typing import Any, Protocol
+from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from evorew.ppo.acting import (
+    Batch,
+    EpisodeTracker,
+    VecEnv,
+    check_obs,
+    collect_rollout,
+    env_seeds,
+)
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.ppo.config import PPOConfig
 from evorew.ppo.learner import (
-    Rollout,
     init_member,
     lr_schedule,
     make_act,
@@ -38,20 +52,6 @@ LOSS_KEYS = (
     "clip_frac",
     "explained_variance",
 )
-
-
-class VecEnv(Protocol):
-    """The batched environment protocol (see the project notes; ``evorew.pour.batch`` implements
-    it). Env ``i`` belongs to member ``i // E``."""
-
-    num_envs: int
-    obs_dim: int
-    act_dim: int
-    control_dt: float
-
-    def reset(self, seed: int) -> np.ndarray: ...
-
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]: ...
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -82,7 +82,7 @@ class TrainResult:
 
 
 def train_population(
-    make_env: Callable[[int, int], VecEnv],
+    make_env: Callable[[int, np.ndarray], VecEnv],
     weights: np.ndarray,
     seeds: Sequence[int],
     config: PPOConfig,
@@ -93,10 +93,12 @@ def train_population(
     """Train P members, member ``i`` under reward weights ``weights[i]`` with seed ``seeds[i]``.
 
     Args:
-      make_env: ``make_env(num_envs, seed)`` builds the VecEnv for all P * E envs; it is called
-        once, and the env is reset with a seed derived from all ``seeds``.
+      make_env: ``make_env(num_envs, sim_seeds)`` builds the VecEnv for all P * E envs from
+        their per-simulation seeds (:func:`env_seeds`); it is called once, and the env is reset
+        with the same seeds.
       weights: [P, 3] reward weights (w_a, w_t, w_e) per member.
-      seeds: P ints; member i's network init, action noise and shuffling derive from seeds[i].
+      seeds: P ints; member i's envs, network init, action noise and shuffling derive from
+        seeds[i] alone.
       config: shared hyperparameters; ``config.total_env_steps`` is per member.
       init: optional per-member checkpoints to start from (inheritance): the parameters and the
         observation normaliser are copied; the optimiser (Adam moments, lr schedule) and reward
@@ -105,128 +107,119 @@ def train_population(
       progress: show a tqdm bar with mean return, poured fraction and steps/s.
 
     Returns:
-      :class:`TrainResult`. Same seeds, config, weights and env give the same result on the same
-      machine.
+      :class:`TrainResult`. A member's checkpoint and metrics (timing columns aside) depend
+      only on its weights, seed, init and ``config``, not on the other members, P or its place
+      (on one machine, with an env whose simulations follow their own seeds, such as
+      :class:`evorew.pour.batch.BatchEnv`).
     """
+    weights = _check_args(weights, seeds, init)
+    p, e, t_steps = len(seeds), config.envs_per_member, config.rollout_steps
+    n = p * e
+    sim_seeds = env_seeds(seeds, e)
+    env = make_env(n, sim_seeds)
+    if env.num_envs != n:
+        raise ValueError(f"make_env({n}, ...) built an env with {env.num_envs} envs; need P * E")
+    d, a = int(env.obs_dim), int(env.act_dim)
+    states = _init_states(seeds, d, a, config, init)
+    act, norm, update = make_act(config), make_normalize(config), make_update(config)
+    keys = act_keys(seeds)
+    w_dev, schedule = jnp.asarray(weights), lr_schedule(config)
+    obs = check_obs(env.reset(sim_seeds), n, d)
+    tracker, keeper = EpisodeTracker(n, e), _Keeper(p, config)
+    bar = _Bar(config.num_updates) if progress else None
+    rows: list[dict] = []
+    start = time.perf_counter()
+    for u in range(config.num_updates):
+        t0 = time.perf_counter()
+        batch, obs, keys = collect_rollout(env, act, states, obs, keys, t_steps)
+        last = norm(states.obs_stats, obs.reshape(p, e, d))
+        acted = states  # the policy that collected this rollout (arrays are immutable)
+        states, m = update(states, batch.rollout(last), w_dev)
+        m = jax.tree.map(np.asarray, m)
+        now = time.perf_counter()
+        episodes = tracker.process(m, batch.dones, batch.info)
+        keeper.observe(u, acted, [ep["return"] for ep in episodes])
+        timing = {"steps_per_s": n * t_steps / (now - t0), "wall_s": now - start}
+        lr = float(schedule(u * config.epochs * config.minibatches))
+        new_rows = metric_rows(u, config, weights, episodes, m, batch, timing, lr)
+        rows.extend(new_rows)
+        if callback is not None:
+            callback(new_rows)
+        if bar is not None:
+            bar.show(new_rows, timing["steps_per_s"])
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - start
+    ckpts = [_checkpoint(i, keeper, states, config, weights, seeds, init, d, a) for i in range(p)]
+    return TrainResult(ckpts, pd.DataFrame(rows), wall)
+
+
+def act_keys(seeds: Sequence[int]) -> jax.Array:
+    """[P, 2] action-noise keys, member i's folded from ``PRNGKey(seeds[i])`` (its init and
+    shuffling keys are split from the same key by :func:`~evorew.ppo.learner.init_member`)."""
+    return jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 1) for s in seeds])
+
+
+def metric_rows(
+    u: int,
+    config: PPOConfig,
+    weights: np.ndarray,
+    episodes: list[dict],
+    m: dict,
+    batch: Batch,
+    timing: dict[str, float],
+    lr: float,
+) -> list[dict]:
+    """The P metrics rows of update ``u`` (columns: :class:`TrainResult`)."""
+    e = config.envs_per_member
+    rows = []
+    for i, ep in enumerate(episodes):
+        envs = slice(i * e, (i + 1) * e)
+        row = {
+            "member": i,
+            "update": u,
+            "env_steps": (u + 1) * config.batch_size,
+            **ep,
+            "reward_mean": float(m["reward"][i].mean()),
+            "time_discount": float(m["r_time_discount"][i].mean()),
+            "diverged": int(batch.diverged[envs].sum()),
+            "nonfinite": int(batch.nonfinite[envs].sum()),
+            **timing,
+            "lr": lr,
+        }
+        row.update({k: float(m[k][i]) for k in LOSS_KEYS})
+        row.update(w_a=float(weights[i, 0]), w_t=float(weights[i, 1]), w_e=float(weights[i, 2]))
+        rows.append(row)
+    return rows
+
+
+def _check_args(weights: np.ndarray, seeds: Sequence[int], init: Any) -> np.ndarray:
     weights = np.asarray(weights, np.float32)
     p = len(seeds)
     if weights.shape != (p, 3):
         raise ValueError(f"weights must be [P, 3] with P = len(seeds) = {p}, got {weights.shape}")
     if init is not None and len(init) != p:
         raise ValueError(f"init needs one Checkpoint or None per member, got {len(init)} entries")
-    e, t_steps = config.envs_per_member, config.rollout_steps
-    n = p * e
-    env_seed = int(np.random.SeedSequence([int(s) for s in seeds]).generate_state(1)[0] >> 1)
-    env = make_env(n, env_seed)
-    if env.num_envs != n:
-        raise ValueError(f"make_env({n}, ...) built an env with {env.num_envs} envs; need P * E")
-    d, a = int(env.obs_dim), int(env.act_dim)
-    states = _init_states(seeds, d, a, config, init)
-    act, norm, update = make_act(config), make_normalize(config), make_update(config)
-    act_keys = jnp.stack([jax.random.fold_in(jax.random.PRNGKey(int(s)), 1) for s in seeds])
-    w_dev = jnp.asarray(weights)
-    schedule = lr_schedule(config)
+    return weights
 
-    obs = _check_obs(env.reset(env_seed), n, d)
-    buf = {
-        "obs": np.zeros((t_steps, p, e, d), np.float32),
-        "raw_obs": np.zeros((t_steps, p, e, d), np.float32),
-        "actions": np.zeros((t_steps, p, e, a), np.float32),
-        "logp": np.zeros((t_steps, p, e), np.float32),
-        "values": np.zeros((t_steps, p, e), np.float32),
-        "terms": np.zeros((t_steps, p, e, 3), np.float32),
-        "dones": np.zeros((t_steps, p, e), bool),
-    }
-    info_buf = {k: np.full((t_steps, n), np.nan) for k in ("poured_fraction", "spilled_fraction")}
-    tracker = _EpisodeTracker(n)
-    rows: list[dict] = []
-    bar = _progress(config.num_updates, progress)
-    shown = {"return": {}, "poured_fraction": {}}  # last finite value per member, for the bar
-    keeper = _Keeper(p, config)
-    start = time.perf_counter()
-    for u in range(config.num_updates):
-        t0 = time.perf_counter()
-        diverged, nonfinite = np.zeros(n, np.int64), np.zeros(n, np.int64)
-        for t in range(t_steps):
-            raw = obs.reshape(p, e, d)
-            out = act(states.params, states.obs_stats, raw, act_keys)
-            a_clip, a_raw, logp, v, o_norm, act_keys = out
-            buf["raw_obs"][t] = raw
-            buf["obs"][t], buf["actions"][t] = o_norm, a_raw
-            buf["logp"][t], buf["values"][t] = logp, v
-            obs, terms, done, info = env.step(np.asarray(a_clip).reshape(n, a))
-            obs = _check_obs(obs, n, d)
-            terms = np.asarray(terms, np.float32).reshape(p, e, 3)
-            if not (np.isfinite(obs).all() and np.isfinite(terms).all()):
-                # a diverged env must not poison the learner; it is counted in "nonfinite"
-                nonfinite += ~np.isfinite(terms).all(-1).reshape(n) | ~np.isfinite(obs).all(-1)
-                obs, terms = np.nan_to_num(obs, posinf=0, neginf=0), np.nan_to_num(terms)
-            buf["terms"][t] = terms
-            buf["dones"][t] = np.asarray(done, bool).reshape(p, e)
-            for k, arr in info_buf.items():
-                if k in info:
-                    arr[t] = np.asarray(info[k], np.float64)
-            if "diverged" in info:
-                diverged += np.asarray(info["diverged"], bool).reshape(n)
-        last = norm(states.obs_stats, obs.reshape(p, e, d))
-        rollout = Rollout(**{k: np.swapaxes(v, 0, 1) for k, v in buf.items()}, last_obs=last)
-        acted = states  # the policy that collected this rollout (arrays are immutable)
-        states, m = update(states, rollout, w_dev)
-        m = jax.tree.map(np.asarray, m)
-        now = time.perf_counter()
-        sps = n * t_steps / (now - t0)
-        ep = tracker.process(m, buf["dones"].reshape(t_steps, n), info_buf, p, e)
-        keeper.observe(u, acted, [ep[i]["return"] for i in range(p)])
-        new_rows = []
-        for i in range(p):
-            row = {
-                "member": i,
-                "update": u,
-                "env_steps": (u + 1) * e * t_steps,
-                **ep[i],
-                "reward_mean": float(m["reward"][i].mean()),
-                "time_discount": float(m["r_time_discount"][i].mean()),
-                "diverged": int(diverged[i * e : (i + 1) * e].sum()),
-                "nonfinite": int(nonfinite[i * e : (i + 1) * e].sum()),
-                "steps_per_s": sps,
-                "wall_s": now - start,
-                "lr": float(schedule(u * config.epochs * config.minibatches)),
-            }
-            row.update({k: float(m[k][i]) for k in LOSS_KEYS})
-            row.update(w_a=float(weights[i, 0]), w_t=float(weights[i, 1]), w_e=float(weights[i, 2]))
-            new_rows.append(row)
-        rows.extend(new_rows)
-        if callback is not None:
-            callback(new_rows)
-        if bar is not None:
-            bar.update(1)
-            for r in new_rows:
-                for k in ("return", "poured_fraction"):
-                    if np.isfinite(r[k]):
-                        shown[k][r["member"]] = r[k]
-            bar.set_postfix(_postfix(shown, sps))
-    if bar is not None:
-        bar.close()
-    wall = time.perf_counter() - start
-    ckpts = [
-        Checkpoint.from_member(
-            keeper.member(i, states),
-            config,
-            weights[i],
-            d,
-            a,
-            meta={
-                "seed": int(seeds[i]),
-                "env_steps": config.num_updates * config.batch_size,
-                "updates": config.num_updates,
-                "inherited": bool(init is not None and init[i] is not None),
-                "kept_update": keeper.update[i],
-                "kept_return": keeper.best[i] if np.isfinite(keeper.best[i]) else None,
-            },
-        )
-        for i in range(p)
-    ]
-    return TrainResult(ckpts, pd.DataFrame(rows), wall)
+
+def _checkpoint(i, keeper, states, config, weights, seeds, init, d, a) -> Checkpoint:
+    """Member ``i``'s :class:`Checkpoint`: the policy ``keeper`` kept, else the final one."""
+    return Checkpoint.from_member(
+        keeper.member(i, states),
+        config,
+        weights[i],
+        d,
+        a,
+        meta={
+            "seed": int(seeds[i]),
+            "env_steps": config.num_updates * config.batch_size,
+            "updates": config.num_updates,
+            "inherited": bool(init is not None and init[i] is not None),
+            "kept_update": keeper.update[i],
+            "kept_return": keeper.best[i] if np.isfinite(keeper.best[i]) else None,
+        },
+    )
 
 
 class _Keeper:
@@ -295,71 +288,29 @@ def _init_states(seeds, d, a, config, init):
     return jax.tree.map(lambda *xs: jnp.stack(xs), *members)
 
 
-def _check_obs(obs: Any, n: int, d: int) -> np.ndarray:
-    obs = np.asarray(obs, np.float32)
-    if obs.shape != (n, d):
-        raise ValueError(f"env returned observations of shape {obs.shape}, expected {(n, d)}")
-    return obs
+class _Bar:
+    """The tqdm bar: mean over members of each member's last finite return and poured
+    fraction, and the population's steps/s."""
 
+    def __init__(self, total: int):
+        from tqdm.auto import tqdm
 
-class _EpisodeTracker:
-    """Accumulates per-env episode sums across rollouts (episodes span updates)."""
+        self.bar = tqdm(total=total, desc="ppo", unit="upd")
+        self.shown: dict[str, dict[int, float]] = {"return": {}, "poured_fraction": {}}
 
-    def __init__(self, n: int):
-        self.ret = np.zeros(n)
-        self.acc = np.zeros(n)
-        self.eff = np.zeros(n)
+    def show(self, rows: list[dict], sps: float) -> None:
+        self.bar.update(1)
+        for r in rows:
+            for k, last in self.shown.items():
+                if np.isfinite(r[k]):
+                    last[r["member"]] = r[k]
 
-    def process(self, m: dict, dones: np.ndarray, info: dict, p: int, e: int) -> list[dict]:
-        """``m`` holds [P, T, E] per-step rewards; ``dones`` [T, N]. Per-member episode stats."""
+        def mean(k):
+            return f"{np.mean(list(self.shown[k].values())):.3g}" if self.shown[k] else "-"
 
-        def tn(x):
-            return np.swapaxes(x, 0, 1).reshape(dones.shape)
+        self.bar.set_postfix(
+            {"return": mean("return"), "poured": mean("poured_fraction"), "sps": f"{sps:.0f}"}
+        )
 
-        r, ra, re = tn(m["reward"]), tn(m["r_accuracy"]), tn(m["r_effort"])
-        fin: list[list[tuple]] = [[] for _ in range(p)]
-        for t in range(dones.shape[0]):
-            self.ret += r[t]
-            self.acc += ra[t]
-            self.eff += re[t]
-            for j in np.flatnonzero(dones[t]):
-                fin[j // e].append(
-                    (
-                        self.ret[j],
-                        self.acc[j],
-                        self.eff[j],
-                        info["poured_fraction"][t, j],
-                        info["spilled_fraction"][t, j],
-                    )
-                )
-            self.ret[dones[t]] = self.acc[dones[t]] = self.eff[dones[t]] = 0.0
-        out = []
-        for f in fin:
-            arr = np.array(f, np.float64).reshape(-1, 5)
-            means = [float(np.mean(c)) if len(c) else float("nan") for c in arr.T]
-            out.append(
-                dict(
-                    zip(
-                        ("return", "accuracy", "effort", "poured_fraction", "spilled_fraction"),
-                        means,
-                        strict=True,
-                    ),
-                    episodes=len(f),
-                )
-            )
-        return out
-
-
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, desc="ppo", unit="upd")
-
-
-def _postfix(shown: dict[str, dict[int, float]], sps: float) -> dict:
-    def mean(k):
-        return f"{np.mean(list(shown[k].values())):.3g}" if shown[k] else "-"
-
-    return {"return": mean("return"), "poured": mean("poured_fraction"), "sps": f"{sps:.0f}"}
+    def close(self) -> None:
+        self.bar.close()

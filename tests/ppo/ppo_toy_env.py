@@ -4,33 +4,38 @@ from __future__ import annotations
 
 import numpy as np
 
+from evorew.ppo.acting import per_sim_seeds
+
 
 class PointMassEnv:
     """Position p and target g in [-0.5, 0.5]^2; action v in [-1, 1]^2 moves p by 0.2 v.
 
     Terms: accuracy = decrease of the distance to the target this step (its episode sum is the
     initial minus the final distance), time = seconds since the start, effort = mean(v^2).
-    Observation: (p, g, t / episode_steps). Fixed-length episodes of ``episode_steps``.
+    Observation: (p, g, t / episode_steps). Fixed-length episodes of ``episode_steps``. Each
+    simulation draws its episodes from its own generator (seeded by its entry of
+    ``per_sim_seeds(seed, N)``), as :class:`evorew.ppo.acting.VecEnv` asks.
     """
 
     obs_dim, act_dim, control_dt = 5, 2, 0.1
 
-    def __init__(self, num_envs: int, seed: int = 0, episode_steps: int = 20):
+    def __init__(self, num_envs: int, seed: int | np.ndarray = 0, episode_steps: int = 20):
         self.num_envs, self.episode_steps = num_envs, episode_steps
-        self._rng = np.random.default_rng(seed)
+        self.reset(seed)
 
     def _new(self, idx: np.ndarray) -> None:
-        k = len(idx)
-        self.pos[idx] = self._rng.uniform(-0.5, 0.5, (k, 2))
-        self.goal[idx] = self._rng.uniform(-0.5, 0.5, (k, 2))
+        """New episodes of simulations ``idx``, each drawn from its own generator."""
+        for i in idx:
+            self.pos[i], self.goal[i] = self._rngs[i].uniform(-0.5, 0.5, (2, 2))
         self.t[idx] = 0
 
     def _obs(self) -> np.ndarray:
         frac = (self.t / self.episode_steps)[:, None]
         return np.concatenate([self.pos, self.goal, frac], axis=1).astype(np.float32)
 
-    def reset(self, seed: int) -> np.ndarray:
-        self._rng = np.random.default_rng(seed)
+    def reset(self, seed: int | np.ndarray) -> np.ndarray:
+        """Reseed each simulation (``per_sim_seeds``: an int or [N] seeds) and start anew."""
+        self._rngs = [np.random.default_rng(s) for s in per_sim_seeds(seed, self.num_envs)]
         self.pos = np.zeros((self.num_envs, 2))
         self.goal = np.zeros((self.num_envs, 2))
         self.t = np.zeros(self.num_envs, np.int64)

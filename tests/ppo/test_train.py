@@ -1,9 +1,11 @@
 """End-to-end population training on the point-mass toy env."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from evorew.ppo import Checkpoint, PPOConfig, train_population
+from evorew.ppo.acting import env_seeds
 from tests.ppo.ppo_toy_env import PointMassEnv
 
 TINY = PPOConfig(
@@ -80,7 +82,7 @@ def test_bad_arguments_are_rejected():
         train_population(make_env, np.ones((3, 3)), [0, 1], TINY, progress=False)
     with pytest.raises(ValueError, match="P \\* E"):
         train_population(
-            lambda n, s: PointMassEnv(n + 1, s), np.ones((1, 3)), [0], TINY, progress=False
+            lambda n, s: PointMassEnv(n + 1, 0), np.ones((1, 3)), [0], TINY, progress=False
         )
 
 
@@ -144,9 +146,9 @@ def test_nonfinite_env_output_is_counted_and_does_not_poison_learning():
 
 
 class TurncoatEnv(PointMassEnv):
-    """Pays for reaching the target for its first ``flip`` steps, then (less) for leaving it: a
-    policy that learns the task and is then taught to lose it, for lower returns than it had
-    (PPO's late drift, made sure)."""
+    """Pays for reaching the target for its first ``flip`` steps, then (less) for leaving it up
+    to a distance of 0.5: a policy that learns the task and is then taught to lose it, for lower
+    returns than it had (PPO's late drift, made sure)."""
 
     flip = 15 * LEARN.rollout_steps
 
@@ -158,7 +160,7 @@ class TurncoatEnv(PointMassEnv):
         obs, terms, done, info = super().step(action)
         self.calls += 1
         if self.calls > self.flip:
-            terms[:, 0] *= -0.3
+            terms[:, 0] *= np.where(info["final_distance"] < 0.5, -0.3, 0.0)
         return obs, terms, done, info
 
 
@@ -184,3 +186,31 @@ def test_keep_is_validated():
         PPOConfig(keep="first")
     with pytest.raises(ValueError, match="keep_window"):
         PPOConfig(keep_window=0)
+
+
+@pytest.mark.slow
+def test_a_member_trains_the_same_alone_and_in_any_population(tmp_path):
+    """Its seed, weights and init fix a member: alone, or third of four beside other weights,
+    seeds and an inherited neighbour, it ends with the same checkpoint, bit for bit, and the
+    same metrics (timing aside)."""
+    cfg = TINY.replace(total_env_steps=3 * TINY.batch_size)
+    w = [1.0, 4.0, 0.5]
+    alone = train_population(make_env, np.array([w]), [3], cfg, progress=False)
+    parent = Checkpoint.load(alone.checkpoints[0].save(tmp_path / "parent.npz"))
+    others = np.array([[1.0, 1.0, 0.0], [1.0, 9.0, 1.0], w, [1.0, 4.0, 0.2]])
+    chunk = train_population(
+        make_env, others, [7, 8, 3, 9], cfg, init=[parent, None, None, None], progress=False
+    )
+    assert chunk.checkpoints[2] == alone.checkpoints[0]
+    mine = chunk.metrics[chunk.metrics["member"] == 2].drop(columns=["member", *TIMING])
+    ref = alone.metrics.drop(columns=["member", *TIMING])
+    pd.testing.assert_frame_equal(mine.reset_index(drop=True), ref)
+    assert chunk.checkpoints[3] != chunk.checkpoints[2]  # the neighbours trained their own
+
+
+def test_env_seeds_depend_on_the_member_seed_and_env_index_only():
+    a, b = env_seeds([3], 4), env_seeds([7, 3, 8], 4)
+    np.testing.assert_array_equal(b[4:8], a)
+    assert len(set(env_seeds([0, 1, 2], 8))) == 24
+    with pytest.raises(ValueError, match=r"shape \(3,\)"):
+        PointMassEnv(3, np.array([1, 2]))
