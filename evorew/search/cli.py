@@ -98,6 +98,12 @@ def add_parser(subparsers: Any) -> None:
     )
     p.add_argument("run", metavar="RUN", help="run directory")
     _common(p, config=False)
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="also train the failed candidates again (a training error, diverged physics, a "
+        "chunk lost more often than fault_retries), with their own weights and seeds",
+    )
     p.set_defaults(func=cmd_resume)
     p = subparsers.add_parser(
         "repair",
@@ -155,6 +161,12 @@ def _drive(args: argparse.Namespace, run_dir: str, start: Any) -> int:
     except (ConfigError, StoreError, ValueError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:  # a full disk, a lost mount: every write is atomic, the run is whole
+        print(
+            f"error: {e}; the run is consistent: fix this, then `evorew resume {run_dir}`",
+            file=sys.stderr,
+        )
+        return 2
     finally:
         if progress is not None:
             progress.close()
@@ -203,8 +215,11 @@ def cmd_resume(args: argparse.Namespace) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     changes = {k: v for k in ("executor", "address") if (v := getattr(args, k, None))}
+    retry = args.retry_failed
     return _drive(
-        args, args.run, lambda live: resume(args.run, budget=budget, live=live, **changes)
+        args,
+        args.run,
+        lambda live: resume(args.run, budget=budget, live=live, retry_failed=retry, **changes),
     )
 
 

@@ -105,6 +105,11 @@ class SearchConfig:
     """GPUs Ray reserves per chunk task."""
     max_in_flight: int = 0
     """Chunks run at once by the ray executor; 0 means as many as the cluster fits."""
+    fault_retries: int = 2
+    """Times a chunk lost to an infrastructure fault (its Ray worker killed, out of memory, its
+    node lost) is run again, with the same jobs and seeds, before its candidates are marked
+    failed. A candidate that fails for its own reasons (a training error, non-finite metrics,
+    diverged physics) is not retried; ``evorew resume --retry-failed`` retrains those."""
     physics_threads: int = 0
     """Threads that step a chunk's simulations (``mujoco.batch``); 0: every CPU of this machine
     with the local executor, ``ray_cpus_per_task`` in a Ray task. Results do not depend on it."""
@@ -146,6 +151,10 @@ class SearchConfig:
         need(self.population >= 1, "population must be >= 1")
         need(self.chunk_size >= 0, "chunk_size must be >= 0 (0 = population)")
         need(self.physics_threads >= 0, "physics_threads must be >= 0 (0 = every CPU)")
+        need(
+            type(self.fault_retries) is int and self.fault_retries >= 0,
+            f"fault_retries must be an int >= 0 (0 = never retry), got {self.fault_retries!r}",
+        )
         need(
             self.selection in SELECTIONS,
             f"selection must be one of {SELECTIONS}, got {self.selection!r}",

@@ -28,7 +28,14 @@ from evorew.search.executors import (
     LocalExecutor,
     make_executor,
 )
-from evorew.search.plan import FINISHED, Features, plan_generation, plan_grid, update_novelty
+from evorew.search.plan import (
+    FINISHED,
+    Features,
+    plan_generation,
+    plan_grid,
+    reset_failed,
+    update_novelty,
+)
 from evorew.search.repair import repair, table_problem
 from evorew.search.store import RunStore
 
@@ -155,9 +162,9 @@ def run_candidates(
     chunk starts (``started``, if it has it) and of every stored result (``finished``)."""
     table = store.candidates()
     rows = table.set_index("candidate")
-    # Chunk boundaries come from the plan, not from what is left: the learner seeds its env
-    # from all members' seeds, so a resumed chunk must hold the same members as the original.
-    # A chunk's results are written in one table write, so it is all finished or none of it.
+    # Chunk boundaries come from the plan, not from what is left (a candidate's result does not
+    # depend on its chunk; this keeps a resumed run's chunks those of the plan). A chunk's
+    # results are written in one table write, so it is all finished or none of it.
     planned = _chunks(table[table["candidate"].isin(ids)], config.chunk)
     finished = set(table.loc[table["status"].isin(FINISHED), "candidate"])
     queue = [c for c in ([i for i in ch if i not in finished] for ch in planned) if c]
@@ -208,6 +215,7 @@ def _make(config: SearchConfig) -> Any:
         cpus_per_task=config.ray_cpus_per_task,
         gpus_per_task=config.ray_gpus_per_task,
         max_in_flight=config.max_in_flight,
+        retries=config.fault_retries,
     )
 
 
@@ -290,6 +298,7 @@ RESUME_CHANGES = (
     "ray_num_cpus",
     "ray_cpus_per_task",
     "ray_gpus_per_task",
+    "fault_retries",
 )
 
 
@@ -298,9 +307,13 @@ def resume(
     executor: Any = None,
     budget: BudgetConfig | None = None,
     live: Any = None,
+    retry_failed: bool = False,
     **changes: Any,
 ) -> RunStore:
-    """Continue the run at ``run_dir`` with its saved config; finished candidates are skipped.
+    """Continue the run at ``run_dir`` with its saved config; finished candidates are skipped,
+    failed ones too unless ``retry_failed`` (:func:`evorew.search.plan.reset_failed`: they
+    are trained again with their own weights and seeds; in explore, generations already planned
+    keep their plan).
 
     A missing or corrupt candidates table is first rebuilt from the candidate folders
     (:func:`evorew.search.repair.repair`; what it recovered is printed to stderr), so finished
@@ -324,5 +337,7 @@ def resume(
         if changes:
             config = from_dict(SearchConfig, {**to_dict(config), **changes})
             store.update_meta(config=to_dict(config))
+        if retry_failed:
+            reset_failed(store)
         run = _grid if store.meta["mode"] == "grid" else _explore
         return run(store, config, executor, live)

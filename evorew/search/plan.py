@@ -26,9 +26,28 @@ from evorew.reward import RewardWeights
 from evorew.search import novelty as nov
 from evorew.search.config import SearchConfig
 from evorew.search.mutation import make_grid, mutate
-from evorew.search.store import RunStore
+from evorew.search.store import RunStore, make_rows
 
+#: Statuses a run does not train again (``evorew resume --retry-failed`` sets ``failed`` back to
+#: ``pending``: :func:`reset_failed`).
 FINISHED = ("done", "failed")
+#: Columns a candidate's training, evaluation and labelling fill in (the rest is its plan).
+RESULT_COLUMNS = (
+    "reason",
+    "train_env_steps",
+    "train_seconds",
+    "eval_seconds",
+    "final_return",
+    "poured_mean",
+    "spilled_mean",
+    "time_to_target_mean",
+    "novelty",
+    "archived",
+    "label",
+    "label_class",
+    "label_agreement",
+    "label_explanation",
+)
 _ID_COLS = ("episode", "seed", "candidate", "source")
 
 
@@ -111,6 +130,22 @@ def plan_generation(
             }
         )
     return rows, adjustments
+
+
+def reset_failed(store: RunStore) -> list[str]:
+    """Set every failed candidate back to pending, as planned: its files are removed and its
+    :data:`RESULT_COLUMNS` reset, so that the run trains it again with its own weights and
+    seed. Returns the ids, in planning order."""
+    t = store.candidates()
+    ids = [str(c) for c in t.loc[t["status"] == "failed", "candidate"]]
+    if not ids:
+        return []
+    fresh = make_rows([{"candidate": ""}]).iloc[0]
+    for cid in ids:
+        store.clear_candidate(cid)
+    changes = {cid: {"status": "pending", **{c: fresh[c] for c in RESULT_COLUMNS}} for cid in ids}
+    store.update_many(changes, save_rows=True)
+    return ids
 
 
 def _feature_matrix(vectors: list[np.ndarray]) -> np.ndarray:

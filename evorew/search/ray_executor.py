@@ -1,6 +1,7 @@
 """Ray executor: each Ray task runs :func:`~evorew.search.executors.run_chunk` on one chunk and
 returns its results (checkpoint bytes, metrics, encoded episodes); the driver alone writes the
-run store. Needs the ``evorew[ray]`` extra (``ray[default]>=2.40,<3``).
+run store. A chunk whose worker or node is lost is run again with the same seeds
+(:class:`RayExecutor`). Needs the ``evorew[ray]`` extra (``ray[default]>=2.40,<3``).
 
 ``address=""`` starts a private local Ray without the dashboard, bound to 127.0.0.1: on Linux
 Ray ignores ``_node_ip_address="127.0.0.1"`` and picks the outward interface unless
@@ -62,12 +63,20 @@ def _join(ray: Any, address: str) -> None:
 class RayExecutor:
     """Runs chunks as Ray tasks, several at once.
 
+    A chunk lost to an infrastructure fault (:func:`infrastructure_fault`: its worker killed or
+    out of memory, its node lost) is submitted again with the same jobs, so the same seeds, up
+    to ``retries`` times; each retry is reported on stderr, and a chunk lost more often comes
+    back as failed candidates. The driver retries rather than Ray (``max_retries=0``) so that
+    each retry is reported and counted. A candidate that fails for its own reasons comes back
+    from :func:`~evorew.search.executors.run_chunk` as a failed result and is not retried.
+
     Args:
       address: cluster to join; "" starts a local Ray on 127.0.0.1.
       num_cpus: CPUs of a locally started Ray.
       cpus_per_task, gpus_per_task: resources Ray reserves per chunk task.
       max_in_flight: chunks submitted at once; 0 = cluster CPUs // cpus_per_task (at least 1).
       backend: optional backend object shipped to workers instead of ``settings.backend``.
+      retries: times a lost chunk is submitted again (``SearchConfig.fault_retries``).
     """
 
     def __init__(
@@ -78,7 +87,10 @@ class RayExecutor:
         gpus_per_task: float = 0.0,
         max_in_flight: int = 0,
         backend: Any = None,
+        retries: int = 2,
     ) -> None:
+        if retries < 0:
+            raise ValueError(f"retries must be >= 0, got {retries}")
         ray = _ray(loopback=not address)
         self._owns = not ray.is_initialized()
         if self._owns:
@@ -93,37 +105,86 @@ class RayExecutor:
                 )
         cpus = float(ray.cluster_resources().get("CPU", 1.0))
         self.max_in_flight = max_in_flight or max(1, int(cpus // max(cpus_per_task, 1e-9)))
+        self.retries = retries
         self._task = ray.remote(num_cpus=cpus_per_task, num_gpus=gpus_per_task, max_retries=0)(
             _remote_chunk
         )
         self._backend = backend
-        self._refs: dict[Any, list[CandidateJob]] = {}
+        self._chunks: dict[_Chunk, Any] = {}  # handle -> the ref of its current attempt
 
     def submit(self, jobs: list[CandidateJob], settings: ChunkSettings) -> Any:
-        ref = self._task.remote(jobs, settings, self._backend)
-        self._refs[ref] = jobs
-        return ref
+        handle = _Chunk(jobs, settings)
+        self._chunks[handle] = self._task.remote(jobs, settings, self._backend)
+        return handle
 
     def wait(self, handles: list[Any]) -> tuple[Any, list[CandidateResult]]:
-        """Block until one submitted chunk finishes; (its handle, its results). A chunk whose
-        task died (worker crash, out of memory) comes back as failed candidates."""
+        """Block until one submitted chunk finishes; (its handle, its results). A chunk lost
+        more than ``retries`` times comes back as failed candidates."""
         ray = _ray()
-        ready, _ = ray.wait(list(handles), num_returns=1)
-        ref = ready[0]
-        jobs = self._refs.pop(ref)
-        try:
-            return ref, ray.get(ref)
-        except Exception as e:  # noqa: BLE001 - a lost task fails its candidates, not the run
-            reason = f"ray task failed: {type(e).__name__}: {str(e)[:300]}"
-            return ref, [CandidateResult(j.candidate, "failed", reason) for j in jobs]
+        while True:
+            by_ref = {self._chunks[h]: h for h in handles}
+            ready, _ = ray.wait(list(by_ref), num_returns=1)
+            handle = by_ref[ready[0]]
+            try:
+                results = ray.get(ready[0])
+            except Exception as e:  # noqa: BLE001 - a lost task fails its candidates, not the run
+                if infrastructure_fault(ray, e) and handle.attempts <= self.retries:
+                    self._retry(handle, e)
+                    continue
+                results = _lost(handle, e)
+            del self._chunks[handle]
+            return handle, results
+
+    def _retry(self, handle: _Chunk, error: BaseException) -> None:
+        ids = ", ".join(j.candidate for j in handle.jobs)
+        print(
+            f"evorew: chunk [{ids}] lost to {type(error).__name__}; running it again with the "
+            f"same seeds (retry {handle.attempts} of {self.retries})",
+            file=sys.stderr,
+        )
+        handle.attempts += 1
+        self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
 
     def close(self) -> None:
         ray = _ray()
-        for ref in list(self._refs):
+        for ref in list(self._chunks.values()):
             ray.cancel(ref, force=True)
-        self._refs.clear()
+        self._chunks.clear()
         if self._owns and ray.is_initialized():
             ray.shutdown()
+
+
+class _Chunk:
+    """A submitted chunk (the handle the loop holds): its jobs and settings, and how many
+    times it has been submitted."""
+
+    def __init__(self, jobs: list[CandidateJob], settings: ChunkSettings) -> None:
+        self.jobs, self.settings, self.attempts = jobs, settings, 1
+
+
+#: Ray's exceptions for work lost with its worker or node, not raised by the work itself.
+_FAULTS = (
+    "WorkerCrashedError",
+    "NodeDiedError",
+    "LocalRayletDiedError",
+    "ObjectLostError",
+    "OutOfMemoryError",
+)
+
+
+def infrastructure_fault(ray: Any, error: BaseException) -> bool:
+    """Whether ``error`` (raised by ``ray.get``) says the task was lost with its worker or
+    node (killed, out of memory, preempted) rather than raised by the chunk's own code (a
+    ``RayTaskError``, which retrying would only repeat)."""
+    ex = ray.exceptions
+    lost = tuple(getattr(ex, name) for name in _FAULTS if hasattr(ex, name))
+    return isinstance(error, lost) and not isinstance(error, ex.RayTaskError)
+
+
+def _lost(handle: _Chunk, error: BaseException) -> list[CandidateResult]:
+    tries = f" (submitted {handle.attempts} times)" if handle.attempts > 1 else ""
+    reason = f"ray task failed{tries}: {type(error).__name__}: {str(error)[:300]}"
+    return [CandidateResult(j.candidate, "failed", reason) for j in handle.jobs]
 
 
 def _remote_chunk(

@@ -3,12 +3,20 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import signal
+import threading
+import time
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
+from evorew.search.cli import main
 from evorew.search.loop import run_grid
+from evorew.search.store import RunStore
 
+from ._faulty import KilledOnce
 from ._helpers import comparable
 
 pytest.importorskip("ray")
@@ -86,3 +94,96 @@ def test_joining_a_running_head_with_its_token(tmp_path):
         assert "ray get-auth-token" in bad.stderr
     finally:
         subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
+
+
+VICTIM = "grid_t1_e1_s0"  # first of the second chunk of the small grid (chunks of 4)
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """A private local Ray on 127.0.0.1 shared by the kill tests (2 CPUs)."""
+    from evorew.search.ray_executor import _ray
+
+    ray = _ray(loopback=True)
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    yield ray
+    ray.shutdown()
+
+
+def _kill_the_worker_that_trains(marks: Path, timeout: float = 120.0) -> None:
+    """Wait for the worker training the victim to say its pid, then SIGKILL it."""
+    deadline = time.monotonic() + timeout
+    while not (marks / "pid").exists():
+        if time.monotonic() > deadline:
+            return
+        time.sleep(0.02)
+    (marks / "killed").touch()  # the next attempt trains normally
+    os.kill(int((marks / "pid").read_text()), signal.SIGKILL)
+
+
+def _run_with_a_kill(config, run: Path, marks: Path, retries: int) -> pd.DataFrame:
+    from evorew.search.ray_executor import RayExecutor
+
+    marks.mkdir()
+    killer = threading.Thread(target=_kill_the_worker_that_trains, args=(marks,), daemon=True)
+    killer.start()
+    ex = RayExecutor(backend=KilledOnce(marks, VICTIM), retries=retries)
+    try:
+        table = run_grid(config, run, executor=ex).candidates()
+    finally:
+        ex.close()
+    killer.join(timeout=5)
+    assert (marks / "killed").exists(), "the victim's worker was never killed"
+    return table
+
+
+@pytest.mark.slow
+def test_a_chunk_whose_worker_is_killed_runs_again_to_the_uninterrupted_table(
+    tmp_path, small_grid, local_ray, capfd
+):
+    reference = run_grid(small_grid, tmp_path / "local").candidates()
+    cfg = dataclasses.replace(small_grid, executor="ray")
+    table = _run_with_a_kill(cfg, tmp_path / "ray", tmp_path / "marks", cfg.fault_retries)
+    assert (table["status"] == "done").all()
+    pd.testing.assert_frame_equal(comparable(table), comparable(reference))
+    err = capfd.readouterr().err
+    assert err.count("lost to WorkerCrashedError; running it again with the same seeds") == 1
+    assert "(retry 1 of 2)" in err and VICTIM in err
+    calls = (tmp_path / "marks" / "calls").read_text().split()
+    assert calls.count(VICTIM) == 2  # the victim heads its chunk: killed, then run again
+    assert len(calls) == 6  # the five chunks once, the killed one twice
+
+
+@pytest.mark.slow
+def test_a_chunk_lost_past_its_retries_fails_and_resume_retry_failed_trains_it(
+    tmp_path, small_grid, local_ray
+):
+    reference = run_grid(small_grid, tmp_path / "local").candidates()
+    cfg = dataclasses.replace(small_grid, executor="ray", fault_retries=0)
+    run = tmp_path / "ray"
+    table = _run_with_a_kill(cfg, run, tmp_path / "marks", cfg.fault_retries)
+    failed = table[table["status"] == "failed"]
+    assert VICTIM in set(failed["candidate"]) and len(failed) == 4  # its whole chunk
+    assert failed["reason"].str.startswith("ray task failed: WorkerCrashedError").all()
+    assert main(["resume", str(run), "--no-finish", "--executor", "local"]) == 0
+    assert (RunStore.open(run).candidates()["status"] == "failed").sum() == 4  # kept
+    assert main(["resume", str(run), "--retry-failed", "--no-finish", "--executor", "local"]) == 0
+    resumed = RunStore.open(run).candidates()
+    assert (resumed["status"] == "done").all()
+    pd.testing.assert_frame_equal(comparable(resumed), comparable(reference))
+
+
+def test_only_lost_workers_and_nodes_count_as_infrastructure_faults():
+    import ray.exceptions as ex
+
+    from evorew.search.ray_executor import infrastructure_fault
+
+    class Ray:
+        exceptions = ex
+
+    assert infrastructure_fault(Ray, ex.WorkerCrashedError())
+    assert infrastructure_fault(Ray, ex.NodeDiedError("node 1"))
+    own = ex.RayTaskError("run_chunk", "traceback", FloatingPointError("nan"))
+    assert not infrastructure_fault(Ray, own)
+    assert not infrastructure_fault(Ray, own.as_instanceof_cause())
+    assert not infrastructure_fault(Ray, ValueError("bad config"))
