@@ -2,7 +2,8 @@
 
 * ``glass_pose`` (A = 6, the default): the action is a pose of the glass relative to its home
   pose: an offset of its centre (x, y, z), the tilt towards the container, a turn about the
-  vertical (yaw) and a sideways roll. A first-order filter (``pose_filter_s``) smooths the
+  vertical (yaw) and a sideways roll; an action of 0 is the home pose (:func:`pose_from_action`).
+  A first-order filter (``pose_filter_s``) smooths the
   asked-for pose, and the commanded pose follows it at most at
   :attr:`~evorew.pour.config.TaskConfig.pose_speed`, ``pose_turn_rate`` and, tipping back,
   ``pose_untilt_rate`` (so that per-step exploration noise neither flings nor jitters the glass,
@@ -47,6 +48,8 @@ class Command:
         centre's offset from home (m), tilt, yaw and side roll (rad).
       goal: [N, 6] the low-pass filtered pose the actions ask for, which ``pose`` follows at the
         rate limits (``glass_pose``).
+      target_qd: [N, 7] the joint targets' velocity (``glass_pose``: the targets move within the
+        Panda's joint velocity and acceleration limits, :func:`limit_joints`).
       last: [N, A] the last action, clipped to [-1, 1].
     """
 
@@ -54,6 +57,7 @@ class Command:
     pose: np.ndarray
     goal: np.ndarray
     last: np.ndarray
+    target_qd: np.ndarray
 
     def restart(self, ids: np.ndarray, fresh: Command) -> None:
         """Put simulations ``ids`` back to ``fresh`` (their episode restarts), every field."""
@@ -97,12 +101,30 @@ def pose_limits(config: TaskConfig) -> tuple[np.ndarray, np.ndarray]:
     return np.array([-px, -py, -pz, t0, -turn, -turn]), np.array([px, py, pz, t1, turn, turn])
 
 
+def pose_from_action(action: np.ndarray, config: TaskConfig) -> np.ndarray:
+    """The glass pose [N, 6] an action [N, 6] in [-1, 1] asks for: piecewise linear in each
+    component, with 0 the home pose (upright, no offset) and -1 / +1 the ends of
+    :func:`pose_limits`. So a policy that outputs zeros holds the glass still and upright, and
+    exploration noise around it does not tip the glass into a pour."""
+    lo, hi = pose_limits(config)
+    a = np.clip(action, -1.0, 1.0)
+    return np.where(a >= 0, a * hi, -a * lo)
+
+
+def action_from_pose(pose: np.ndarray, config: TaskConfig) -> np.ndarray:
+    """The action [N, 6] that asks for glass poses ``pose`` [N, 6] (the inverse of
+    :func:`pose_from_action`, clipped to the pose range)."""
+    lo, hi = pose_limits(config)
+    p = np.clip(pose, lo, hi)
+    return np.where(p >= 0, p / hi, -p / lo)
+
+
 def initial_command(q: np.ndarray, config: TaskConfig) -> Command:
     """The command at an episode start from joint angles ``q`` [N, 7]: hold still there."""
     pose = np.zeros((len(q), 6))
     pose[:, 3] = config.init_tilt
     last = np.zeros((len(q), action_dim(config)))
-    return Command(np.array(q, dtype=np.float64), pose, pose.copy(), last)
+    return Command(np.array(q, dtype=np.float64), pose, pose.copy(), last, np.zeros((len(q), 7)))
 
 
 def command_observation(command: Command, config: TaskConfig) -> np.ndarray:
@@ -131,13 +153,36 @@ def action_to_ctrl(
             command.target_q + action * config.joint_delta_max, robot.Q_MIN, robot.Q_MAX
         )
         return command.target_q
-    lo, hi = pose_limits(config)
-    wanted = lo + (action + 1.0) * 0.5 * (hi - lo)
+    wanted = pose_from_action(action, config)
     alpha = 1.0 if config.pose_filter_s <= 0 else min(1.0, dt / config.pose_filter_s)
     command.goal = command.goal + alpha * (wanted - command.goal)
     up = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt
     down = up.copy()
     down[3] = config.pose_untilt_rate * dt  # tipping back, to stop the flow, may be quicker
     command.pose = command.pose + np.clip(command.goal - command.pose, -down, up)
-    command.target_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
+    wanted_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
+    command.target_q, command.target_qd = limit_joints(
+        command.target_q, command.target_qd, wanted_q, dt
+    )
     return command.target_q
+
+
+def limit_joints(
+    q: np.ndarray, qd: np.ndarray, wanted: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Move joint targets ``q`` [N, 7] (velocity ``qd``) towards ``wanted`` within the Panda's
+    joint velocity and acceleration limits (:data:`robot.QD_MAX`, :data:`robot.QDD_MAX`).
+
+    Time-optimal braking: the velocity asked for is the largest from which the joint can still
+    stop at ``wanted`` (``sqrt(2 a_max |error|)``, at most ``v_max``, and no more than reaches it
+    in one step), approached within the acceleration limit. So the servo targets never ask for
+    more than the robot can do, and an abrupt command becomes the fastest motion the Panda
+    makes. Returns the new ``(q, qd)``."""
+    err = wanted - q
+    v_max, a_max = robot.QD_MAX, robot.QDD_MAX
+    brake = np.sqrt(2.0 * a_max * np.abs(err))
+    v_want = np.sign(err) * np.minimum(np.minimum(v_max, brake), np.abs(err) / dt)
+    qd = qd + np.clip(v_want - qd, -a_max * dt, a_max * dt)
+    qd = np.clip(qd, -v_max, v_max)
+    q = np.clip(q + qd * dt, robot.Q_MIN, robot.Q_MAX)
+    return q, qd
