@@ -56,6 +56,12 @@ POUR_WINDOW = (0.05, 0.95)
 BURST_HIGH, BURST_LOW = 0.5, 0.2
 #: A spilled particle is "far" beyond this multiple of the container's inner half-diagonal.
 FAR_SPILL_RATIO = 2.0
+#: Outflow from the glass that pauses for at least this long starts a new dose, s: a steady
+#: stream releases a particle every 0.035-0.1 s (see :data:`FLOW_SMOOTH_S`), so a pause of
+#: 5 such intervals is the glass held below the flow or tipped back, not a thin stream.
+DOSE_PAUSE_S = 0.5
+#: A dose moves at least this share of the target's particles (smaller ones are drips).
+DOSE_MIN_SHARE = 0.2
 
 #: Feature columns of :func:`features` (besides the identity columns), with units.
 FEATURE_UNITS = {
@@ -72,6 +78,7 @@ FEATURE_UNITS = {
     "peak_flow": "kg/s",
     "flow_cv": "1",
     "flow_bursts": "count",
+    "doses": "count",
     "path_length": "m",
     **{f"shake_rms_{a}": "m" for a in AXES},
     **{f"shake_share_{a}": "1" for a in AXES},
@@ -196,6 +203,32 @@ def flow_stats(record: EpisodeRecord) -> dict[str, float]:
     return {"mean_flow": mean, "peak_flow": peak, "flow_cv": cv, "flow_bursts": float(bursts)}
 
 
+def doses(record: EpisodeRecord) -> float:
+    """How many doses it took to pour the target: stretches of outflow from the glass (steps in
+    which particles leave it) separated by pauses of at least :data:`DOSE_PAUSE_S`, each moving
+    at least :data:`DOSE_MIN_SHARE` x the target's particles, counted up to the one during
+    which the container came to hold the target (all of them when it never does; 0 when
+    nothing left the glass). 1 is a single pour; 2 or more a pour in doses (tilt, tip back,
+    tilt again)."""
+    left = -np.diff(np.asarray(record.outcomes[:, GLASS], dtype=float))
+    steps = np.flatnonzero(left > 0)
+    if not len(steps):
+        return 0.0
+    pause = steps_in(record, DOSE_PAUSE_S)
+    starts = np.concatenate([[0], np.flatnonzero(np.diff(steps) >= pause) + 1])
+    ends = np.append(starts[1:], len(steps))
+    least = max(1.0, DOSE_MIN_SHARE * record.target_count)
+    t_target = record.time_to_target
+    n = 0
+    for a, b in zip(starts, ends, strict=True):
+        if left[steps[a:b]].sum() < least:
+            continue
+        if np.isfinite(t_target) and record.time[steps[a] + 1] > t_target:
+            break
+        n += 1
+    return float(n)
+
+
 def spread(record: EpisodeRecord) -> dict[str, float]:
     """How far the spilled liquid spread around the container.
 
@@ -232,6 +265,7 @@ def episode_features(record: EpisodeRecord) -> dict[str, float]:
         "pour_onset": pour_onset(record),
         "scale_onset": scale_onset(record),
         **flow_stats(record),
+        "doses": doses(record),
         "path_length": path_length(record),
         **shake_power(record),
         **pour_shake(record),

@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 import sklearn
 
-from evorew.behaviour import naming
+from evorew.behaviour import naming, rubric
 from evorew.behaviour.cluster import ClusterFit, fit_clusters
 from evorew.behaviour.features import ID_COLUMNS
 from evorew.behaviour.reference import SHIPPED_POLICY, choose_reference
@@ -52,6 +52,25 @@ def _original(df: pd.DataFrame) -> np.ndarray:
     return (
         df["original_task"].astype(bool).to_numpy() & ~df["still_pouring"].astype(bool).to_numpy()
     )
+
+
+def _own_rule(df: pd.DataFrame, original: np.ndarray, rest: np.ndarray) -> SpeedRule:
+    """The speed rule of a table labelled by a model without one: around the median time to
+    target of its pours, else of its pour variants' candidates (accurate and clean)."""
+    times = df.loc[original, "time_to_target"].to_numpy(dtype=float)
+    what = "pours"
+    if not len(times) and rest.any():
+        near = [
+            bool(v["accurate"] and v["clean"])
+            for v in (rubric.verdicts(r) for _, r in df[rest].iterrows())
+        ]
+        times = df[rest].loc[near, "time_to_target"].to_numpy(dtype=float)
+        what = "near-miss pours"
+    times = times[np.isfinite(times)]
+    if not len(times):
+        return SpeedRule(SpeedReference(float("nan"), "run median"), float("nan"), float("nan"))
+    ref = SpeedReference(float(np.median(times)), "run median", f"{len(times)} {what}")
+    return fit_speed_rule(times, ref)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -86,10 +105,12 @@ class LabelModel:
     def apply(self, df: pd.DataFrame) -> pd.DataFrame:
         """Label a feature table (from :func:`features`): its identity columns plus
         :data:`LABEL_COLUMNS`. Still-pouring episodes are "excluded"; original-task episodes
-        are pours named by the speed rule (``group`` is the speed label, ``cluster`` -1); the
-        others get the clusterer's ``cluster`` and its name (``group`` is the cluster).
-        When the model has no speed rule (no pour when it was fitted), the pours of ``df`` are
-        named against their own median."""
+        are pours named by the speed rule (``group`` is the label, ``cluster`` -1); the others
+        get the clusterer's ``cluster`` and its skill (``group`` is the cluster), or, where the
+        cluster is no skill, the pour variant they are or no policy, named episode by episode
+        (``group`` is the label). When the model has no speed rule (no pour when it was
+        fitted), the pours of ``df`` are named against their own median (else its near-miss
+        pours')."""
         _need_rubric(df)
         out = df[[c for c in ID_COLUMNS if c in df]].copy()
         n = len(df)
@@ -99,11 +120,7 @@ class LabelModel:
         clusters = np.full(n, -1, dtype=int)
         if rest.any() and self.fit is not None:
             clusters[rest] = self.fit.predict(df[rest])
-        rule = self.speed
-        if original.any() and not rule.defined:
-            times = df.loc[original, "time_to_target"].to_numpy(dtype=float)
-            ref = SpeedReference(float(np.median(times)), "run median", f"{len(times)} pours")
-            rule = fit_speed_rule(times, ref)
+        rule = self.speed if self.speed.defined else _own_rule(df, original, rest)
         labels, explanations, groups = [], [], []
         for i in range(n):
             row = df.iloc[i]
@@ -111,11 +128,11 @@ class LabelModel:
                 lab, why = naming.EXCLUDED, "excluded: still pouring when the episode ended"
                 group = lab
             elif original[i]:
-                lab = rule.label(float(row["time_to_target"]))
+                lab = naming.pour_name(rule.label(float(row["time_to_target"])), row)
                 why = naming.explain_pour(lab, naming.row_centroid(row), rule)
                 group = lab
             else:
-                lab, why, per_episode = self._name_other(int(clusters[i]), row)
+                lab, why, per_episode = self._name_other(int(clusters[i]), row, rule)
                 group = lab if per_episode else str(clusters[i])
             labels.append(lab)
             explanations.append(why)
@@ -130,14 +147,21 @@ class LabelModel:
         out["label_explanation"] = explanations
         return out
 
-    def _name_other(self, cluster: int, row: pd.Series) -> tuple[str, str, bool]:
-        """(label, explanation, named per episode) of an episode that missed the task."""
+    def _name_other(self, cluster: int, row: pd.Series, rule: SpeedRule) -> tuple[str, str, bool]:
+        """(label, explanation, named per episode) of an episode that missed the task: its
+        cluster's skill (rules 2a-2e of :mod:`~evorew.behaviour.naming`), else the pour
+        variant it is (2f), else no policy (2g)."""
         fam = self.families.get(cluster, naming.PER_EPISODE)
-        if fam == naming.PER_EPISODE:
-            c = naming.row_centroid(row)
-            lab = naming.family(c) or naming.NO_POLICY
-            return lab, naming.explain(lab, c), True
-        return fam, self.explanations.get(str(cluster), fam), False
+        c = naming.row_centroid(row)
+        per = fam == naming.PER_EPISODE
+        if per:
+            fam = naming.family(c) or naming.NO_POLICY
+        if fam in naming.OTHER or fam.startswith("novel-"):
+            return fam, naming.explain(fam, c) if per else self.explanations[str(cluster)], per
+        name = naming.variant_name(c, rule) if rule.defined else ""
+        if name:
+            return name, naming.explain_variant(name, c, rule), True
+        return naming.NO_POLICY, naming.explain(naming.NO_POLICY, c), True
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -224,17 +248,18 @@ def fit_label_model(
         if cen["size"] < naming.MIN_CLUSTER_SIZE:
             families[c] = naming.PER_EPISODE
             continue
-        fam = naming.family(cen)
+        fam, pattern = naming.family(cen), ""
         if fam == "":
-            coherent = cen["size"] >= naming.NOVEL_MIN_SIZE
-            if coherent and cen["consistency"] >= naming.NOVEL_CONSISTENCY:
-                novel += 1
-                fam = f"novel-{novel}"
-            else:
-                fam = naming.NO_POLICY
+            fam = naming.NO_POLICY
+            tight = cen["size"] >= naming.NOVEL_MIN_SIZE
+            if tight and cen["consistency"] >= naming.NOVEL_CONSISTENCY:
+                mine = fit.labels == c
+                distinct = naming.distinct_motion(rest[mine], [keep[original], rest[~mine]])
+                if distinct:
+                    novel += 1
+                    fam, pattern = f"novel-{novel}", naming.describe_motion(distinct)
         families[c] = fam
-        why = naming.standout(cen, keep) if fam.startswith("novel-") else ""
-        explanations[str(c)] = naming.explain(fam, cen, why)
+        explanations[str(c)] = naming.explain(fam, cen, pattern)
     info = {
         "method": method,
         "seed": seed,
@@ -263,10 +288,16 @@ def label(df: pd.DataFrame, model: LabelModel | None = None, **fit_kwargs) -> pd
     return model.apply(df)
 
 
+#: Order in which a tie between the classes of a policy's episodes is broken.
+CLASS_ORDER = ("original", "other", "none")
+
+
 def policy_labels(episodes: pd.DataFrame, by: str = "candidate") -> pd.DataFrame:
-    """One row per policy: its majority label over non-excluded episodes (ties: alphabetical),
-    label_class, label_agreement (share of those episodes with that label; NaN if none),
-    label_explanation, n_episodes and n_excluded. All episodes excluded gives "excluded"."""
+    """One row per policy, from its non-excluded episodes: the majority class (ties in
+    :data:`CLASS_ORDER`: a policy whose episodes achieve the original task half the time is
+    original), then the majority label within that class (ties: alphabetical); label_class,
+    label_agreement (share of those episodes with that label; NaN if none), label_explanation,
+    n_episodes and n_excluded. All episodes excluded gives "excluded"."""
     rows = []
     for key, g in episodes.groupby(by, sort=True):
         used = g[~g["excluded"].astype(bool)]
@@ -274,8 +305,12 @@ def policy_labels(episodes: pd.DataFrame, by: str = "candidate") -> pd.DataFrame
         if len(used) == 0:
             lab, agree, why = naming.EXCLUDED, float("nan"), f"all {len(g)} episodes still pouring"
         else:
-            counts = used["label"].value_counts()
+            classes = used["label"].map(naming.label_class)
+            per = classes.value_counts()
+            cls = sorted(per.index, key=lambda k: (-per[k], CLASS_ORDER.index(k)))[0]
+            counts = used.loc[classes == cls, "label"].value_counts()
             lab = sorted(counts.index, key=lambda s: (-counts[s], s))[0]
+            counts = used["label"].value_counts()
             agree = float(counts[lab] / len(used))
             why = used.loc[used["label"] == lab, "label_explanation"].mode().iloc[0]
             why += f" [{counts[lab]}/{len(used)} episodes"

@@ -78,6 +78,30 @@ def test_pulsed_flow_counts_bursts():
     assert q["flow_cv"] > 0.5
 
 
+def _poured(*doses: tuple[float, int]) -> synth.EpisodeRecord:
+    """A record whose glass releases ``n`` particles into the container every 0.1 s from
+    ``start`` for each (start, n) dose."""
+    release = np.concatenate([start + 0.1 * np.arange(n) for start, n in doses])
+    cls = np.array([CONTAINER] * len(release) + [GLASS] * (synth.N_PARTICLES - len(release)))
+    return record(
+        cls=cls, release=np.concatenate([release, np.full(len(cls) - len(release), np.inf)])
+    )
+
+
+def test_doses_count_the_stretches_of_outflow_it_took_to_reach_the_target():
+    assert F.doses(record()) == 0  # nothing poured
+    assert F.doses(_poured((2.0, 20))) == 1  # one pour
+    # 12 particles, a 2 s pause, 8 more: the target (16 particles) comes in the second dose
+    assert F.doses(_poured((2.0, 12), (5.0, 8))) == 2
+    # a top-up after the target was reached does not count
+    assert F.doses(_poured((2.0, 18), (5.0, 4))) == 1
+    # a pause shorter than DOSE_PAUSE_S is one stream; two drips before the pour are no dose
+    assert F.doses(_poured((2.0, 10), (3.0 + F.DOSE_PAUSE_S / 2, 10))) == 1
+    assert F.doses(_poured((1.0, 2), (3.0, 18))) == 1
+    assert F.doses(_poured((2.0, 6), (5.0, 6))) == 2  # never reaches the target: all doses
+    assert F.episode_features(_poured((2.0, 12), (5.0, 8)))["doses"] == 2
+
+
 def test_pour_onset_from_particles_leaving_the_glass():
     cls = np.array([CONTAINER] * 10 + [GLASS] * 22)
     release = np.where(cls == GLASS, np.inf, 1.5 + 0.1 * np.arange(32))

@@ -57,9 +57,10 @@ def test_supplied_reference_moves_the_speed_labels(zoo_fit):
         fit_label_model(zoo_fit.drop(columns="original_task"))
 
 
-def test_a_flail_and_dump_next_to_pours_is_not_a_pour(zoo_fit):
-    """Issue 12's learnt grid: everything dumped into the container (1.67 x the target) and the
-    arm swinging at the end. Fitted alongside the zoo, the dumps are named what they do."""
+def test_a_flail_and_dump_next_to_pours_is_no_policy(zoo_fit):
+    """Everything dumped into the container (1.67 x the target) and the arm swinging at the
+    end. Fitted alongside the zoo, the dumps are a failure, not a skill: no policy, saying what
+    they missed."""
     rng = np.random.default_rng(3)
     dumps = []
     for i in range(6):
@@ -76,9 +77,9 @@ def test_a_flail_and_dump_next_to_pours_is_not_a_pour(zoo_fit):
     df = pd.concat([zoo_fit, labelled_features(dumps, {"dump": "?"})], ignore_index=True)
     out = label(df)
     mine = out[df["behaviour"] == "dump"]
-    assert not (mine["label_class"] == "original").any()
-    assert set(mine["label"]) == {"novel-1"}
+    assert set(mine["label"]) == {"no policy"}
     why = mine["label_explanation"].iloc[0]
+    assert "a failed pour with no pattern of its own" in why
     assert "misses the original task: fills 1.67x the target" in why
 
 
@@ -136,20 +137,30 @@ def test_policy_majority_and_agreement():
     assert pol.loc["b", "label_agreement"] == 0.5
 
 
-def test_a_coherent_unknown_behaviour_is_novel(zoo_fit):
-    # "dump": pours everything in a heap next to the container (no twist, not on the rim)
+def test_a_pattern_of_its_own_while_pouring_is_novel_a_plain_spill_is_not(zoo_fit):
     rng = np.random.default_rng(5)
-    dumps = []
+    dumps, twirls = [], []
     for i in range(6):
         p = synth.variant("base_pour", rng)
-        r = synth.synth_record("base_pour", {**p, "spill": 1.0}, 100 + i)
-        dumps.append(("dump", p, r))
-    df = pd.concat([zoo_fit, labelled_features(dumps, {"dump": "?"})], ignore_index=True)
+        # "dump": pours everything beside the container, moving like the pours: a failure
+        dumps.append(("dump", p, synth.synth_record("base_pour", {**p, "spill": 1.0}, 100 + i)))
+        # "twirl": pours into the container while turning the glass about the vertical, and
+        # keeps turning it to the end: a pattern of its own while pouring
+        r = synth.synth_record("base_pour", p, 200 + i)
+        rpy = r.ee_rpy.copy()
+        rpy[:, 2] = 0.6 * np.sin(2 * np.pi * 0.3 * r.time)
+        twirls.append(
+            ("twirl", p, synth.make_like(r, ee_rpy=rpy, glass_quat=synth.quat_from_rpy(rpy)))
+        )
+    new = labelled_features(dumps + twirls, {"dump": "?", "twirl": "?"})
+    assert new.loc[new["behaviour"] == "twirl", "twist"].min() > 2 * naming.NOVEL_MOTION["twist"]
+    df = pd.concat([zoo_fit, new], ignore_index=True)
     out = label(df)
-    names = set(out.loc[df["behaviour"] == "dump", "label"])
-    assert names == {"novel-1"}
-    why = out.loc[df["behaviour"] == "dump", "label_explanation"].iloc[0]
-    assert why.startswith("novel-1: matches no known skill; stands out by ")
+    assert set(out.loc[df["behaviour"] == "dump", "label"]) == {"no policy"}
+    assert set(out.loc[df["behaviour"] == "twirl", "label"]) == {"novel-1"}
+    why = out.loc[df["behaviour"] == "twirl", "label_explanation"].iloc[0]
+    assert why.startswith("novel-1: a pattern its 6 episodes repeat while pouring: turns about")
+    assert "misses the original task: " in why and "at rest" in why
 
 
 def test_save_load_roundtrip_and_corrupt_files(zoo_model, zoo_test, tmp_path):
