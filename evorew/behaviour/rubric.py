@@ -41,21 +41,17 @@ import numpy as np
 from evorew.pour.episode import CONTAINER, GLASS, RIM, SPILLED, TARGET_REACHED, EpisodeRecord
 
 #: Container mass over the target that counts as an accurate pour (low, high); the low end is
-#: where the target counts as reached (``evorew.pour.episode.TARGET_REACHED``). The zoo's pours
-#: stop at 0.97-1.25 x (``evorew.pour.zoo``); the learnt flail-and-dump policies of issue 12
-#: put 1.5-1.7 x in.
+#: where the target counts as reached (``evorew.pour.episode.TARGET_REACHED``). Pouring 1.5 x
+#: the target is not a controlled amount.
 ACCURATE = (TARGET_REACHED, 1.3)
 #: Largest share of the liquid spilled or on the rim for a clean pour.
 MAX_SPILL = 0.15
 #: The closing stretch of the episode in which the flow must have stopped and the glass rest, s.
-#: 1 s: the paper's slow pour reaches the target at ~7.5 s, and the task's episodes last 10 s;
-#: with the stream after the target and the tilt back (~1 s on the zoo's pours) a longer
-#: window would reject a pour as slow as the paper's. The flailing policies of issue 12 keep
-#: swinging after the dump (the glass mouth travels 0.75 m in x), into the last second too.
+#: Short enough for a pour as slow as the paper's (target at ~7.5 s of a 10 s episode, then
+#: the stream after the target and the tilt back) to come to rest in time.
 REST_WINDOW_S = 1.0
-#: Largest travel of the glass mouth in that stretch, m (the zoo's pours: 0.0 m; its mixing
-#: moves 0.11-0.33 m in that second, random-action flailing 0.26-0.41 m; development seeds
-#: 100/101, in range and widened by 0.5).
+#: Largest travel of the glass mouth in that stretch, m (a pour at rest does not move; a glass
+#: still shaking, swinging or tilting does).
 REST_TRAVEL_M = 0.05
 #: Largest rotation of the glass in that stretch, rad.
 REST_TURN_RAD = 0.2

@@ -104,7 +104,7 @@ def test_a_slow_pour_that_tilts_back_within_the_last_two_seconds_still_counts():
     assert c["achieved"]
 
 
-def test_the_flail_and_dump_of_issue_12_misses_the_task_and_says_why():
+def test_a_learnt_flail_and_dump_misses_the_task_and_says_why():
     """Everything dumped into the container (1.67 x the target), the arm still swinging and the
     glass upside down at the end."""
     ee = np.zeros((len(T), 3))
