@@ -162,6 +162,22 @@ def skill_figure(
     time for one episode, like the paper's per-skill figures, with a storyboard image
     (HxWx3 uint8 array or a PNG path) above them when given. The force plot marks the target
     force and the record's time to target (``EpisodeRecord.time_to_target``)."""
+    return policy_figure([record], title or str(record.meta.get("source", "")), storyboard)
+
+
+def policy_figure(
+    records: Sequence[EpisodeRecord],
+    title: str = "",
+    storyboard: np.ndarray | str | os.PathLike | None = None,
+    target_band: tuple[float, float] | None = None,
+    closing_s: float | None = None,
+) -> Figure:
+    """:func:`skill_figure` for all the episodes of a policy at once: every episode's curves
+    overlaid (the first labelled, the others thin), so what repeats across episodes shows.
+    ``target_band`` (low, high) shades that band of the target force on the force plot,
+    ``closing_s`` the closing seconds of the episode on every plot."""
+    if not records:
+        raise ValueError("policy_figure needs at least one episode record")
     n_rows = 3 + (storyboard is not None)
     fig = _new_figure(6.4, 2.0 * n_rows + (0.8 if storyboard is not None else 0))
     ratios = ([2.2] if storyboard is not None else []) + [1, 1, 1]
@@ -170,30 +186,38 @@ def skill_figure(
         axes[0].imshow(_storyboard_image(storyboard))
         axes[0].set_axis_off()
         axes = axes[1:]
-    t = record.time
-    for k, name in enumerate("xyz"):
-        axes[0].plot(t, record.ee_pos[:, k], label=name)
-    axes[0].set_ylabel("position [m]")
-    for k, name in enumerate(("roll", "pitch", "yaw")):
-        axes[1].plot(t, record.ee_rpy[:, k], label=name)
-    axes[1].set_ylabel("orientation [rad]")
-    axes[2].plot(t, record.scale_force, color="k", label="scale")
-    axes[2].axhline(
-        record.target_mass * float(record.meta.get("gravity", 9.81)),
-        color="tab:red",
-        ls="--",
-        lw=1,
-        label="target",
-    )
-    if np.isfinite(record.time_to_target):  # the one time to target: counts in the container
+    first = records[0]
+    colors = [f"C{k}" for k in range(3)]
+    for i, rec in enumerate(records):
+        t, style = rec.time, {"lw": 1.5} if i == 0 else {"lw": 0.7, "alpha": 0.5}
+        for k, name in enumerate("xyz"):
+            axes[0].plot(
+                t, rec.ee_pos[:, k], color=colors[k], label=name if i == 0 else None, **style
+            )
+        for k, name in enumerate(("roll", "pitch", "yaw")):
+            axes[1].plot(
+                t, rec.ee_rpy[:, k], color=colors[k], label=name if i == 0 else None, **style
+            )
+        axes[2].plot(t, rec.scale_force, color="k", label="scale" if i == 0 else None, **style)
+    target = first.target_mass * float(first.meta.get("gravity", 9.81))
+    axes[2].axhline(target, color="tab:red", ls="--", lw=1, label="target")
+    if target_band is not None:
+        lo, hi = target_band
+        axes[2].axhspan(lo * target, hi * target, color="tab:red", alpha=0.1, label="accurate")
+    if np.isfinite(first.time_to_target):  # the one time to target: counts in the container
         axes[2].axvline(
-            record.time_to_target, color="tab:red", ls=":", lw=1, label="target in container"
+            first.time_to_target, color="tab:red", ls=":", lw=1, label="target in container"
         )
+    axes[1].set_ylabel("orientation [rad]")
+    axes[0].set_ylabel("position [m]")
     axes[2].set_ylabel("force [N]")
     axes[2].set_xlabel("time [s]")
+    t = first.time
     for ax in axes:
+        if closing_s is not None:
+            ax.axvspan(t[-1] - closing_s, t[-1], color="0.5", alpha=0.15)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left", ncols=3)
+        ax.legend(fontsize=7, loc="upper left", ncols=4)
         ax.set_xlim(t[0], t[-1])
-    fig.suptitle(title or str(record.meta.get("source", "")))
+    fig.suptitle(title)
     return fig

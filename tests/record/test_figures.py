@@ -85,3 +85,22 @@ def test_skill_figure(tmp_path, with_storyboard):
 def test_skill_figure_rejects_bad_storyboard():
     with pytest.raises(ValueError, match="HxWx3"):
         figures.skill_figure(make_record(T=10, P=2), storyboard=np.zeros((4, 4)))
+
+
+def test_policy_figure_overlays_every_episode_and_shades_the_rubric():
+    recs = [make_record(T=80, P=8, seed=s) for s in range(3)]
+    fig = figures.policy_figure(recs, "P07", target_band=(0.8, 1.3), closing_s=0.5)
+    pos, rpy, force = fig.axes
+    assert len(pos.get_lines()) == len(rpy.get_lines()) == 9  # x, y, z of each episode
+    assert [ln.get_label() for ln in pos.get_lines()[:3]] == ["x", "y", "z"]
+    np.testing.assert_allclose(force.get_lines()[2].get_ydata(), recs[2].scale_force)
+    target = recs[0].target_mass * float(recs[0].meta.get("gravity", 9.81))
+    (band,) = [p for p in force.patches if p.get_label() == "accurate"]
+    y0, y1 = band.get_y(), band.get_y() + band.get_height()
+    np.testing.assert_allclose([y0, y1], [0.8 * target, 1.3 * target])
+    for ax in (pos, rpy, force):  # the closing half second shaded
+        (span,) = [p for p in ax.patches if p.get_label() != "accurate"]
+        np.testing.assert_allclose(span.get_x(), recs[0].time[-1] - 0.5)
+    assert fig.get_suptitle() == "P07"
+    with pytest.raises(ValueError, match="at least one"):
+        figures.policy_figure([])
