@@ -76,7 +76,7 @@ def findings(cands: pd.DataFrame, metrics: dict[str, pd.DataFrame] | None = None
     label = done["label"].fillna("").astype(str)
     speeds = {}
     for kind in PAPER_TIMES:
-        m = label.str.startswith(kind)
+        m = label.str.startswith(kind) & (klass == "original")  # not "slow pour, not at rest"
         t = done.loc[m, "time_to_target_mean"].astype(float)
         speeds[kind] = {
             "policies": int(m.sum()),
@@ -251,14 +251,142 @@ def readme(f: dict, name: str) -> str:
     return "\n".join(lines)
 
 
+def panel_stem(label: str) -> str:
+    """The file stem of a skill panel (as ``evorew.record.report`` names them)."""
+    return "skill_" + "".join(ch if ch.isalnum() else "_" for ch in label)
+
+
+def first_holders(cands: pd.DataFrame) -> dict[str, str]:
+    """label -> the first candidate in table order that holds it: the one whose first episode
+    the report shows as the label's skill panel."""
+    out: dict[str, str] = {}
+    for cid, lab in zip(cands["candidate"], cands["label"].fillna(""), strict=True):
+        if lab:
+            out.setdefault(str(lab), str(cid))
+    return out
+
+
+def _section(md: str, heading: str, body: list[str]) -> str:
+    """``md`` with the section under ``heading`` (up to the next heading of its level or
+    above) replaced by ``body``."""
+    lines = md.splitlines()
+    level = len(heading) - len(heading.lstrip("#"))
+    start = lines.index(heading)
+    end = next(
+        (
+            i
+            for i in range(start + 1, len(lines))
+            if lines[i].startswith("#") and len(lines[i]) - len(lines[i].lstrip("#")) <= level
+        ),
+        len(lines),
+    )
+    return "\n".join(lines[: start + 1] + ["", *body] + lines[end:]) + "\n"
+
+
+def relabel(out: Path) -> dict:
+    """Label a committed export anew from its committed episode features, with this evorew's
+    labeller (a label model fitted on the features, as ``evorew label`` fits one per run):
+    rewrites the labels of ``episodes.csv`` and ``candidates.csv``, the findings and README,
+    and the report's label sections, weight -> skill map and skill panels (the run's panels,
+    re-titled with the label their candidate holds now; a label whose first holder had no
+    panel gets none, nothing is re-simulated). Returns the findings."""
+    from evorew.behaviour.model import fit_label_model, policy_labels
+    from evorew.record import figures
+    from evorew.record.report import TABLE_COLUMNS, markdown_table, paper_comparison
+    from evorew.versions import source_commit
+
+    cands = pd.read_csv(out / "candidates.csv")
+    episodes = pd.read_csv(out / "episodes.csv")
+    saved = json.loads((out / "findings.json").read_text())
+    report = (out / "report.md").read_text()
+    feats = episodes.drop(columns=[c for c in ("label", "label_class") if c in episodes])
+    model = fit_label_model(feats, task=saved["provenance"].get("task"))
+    labels = model.apply(feats)
+    episodes["label"], episodes["label_class"] = labels["label"], labels["label_class"]
+    pol = policy_labels(labels).set_index("candidate")
+    old_panels = {
+        cid: out / "figures" / f"{panel_stem(lab)}.png" for lab, cid in first_holders(cands).items()
+    }
+    old_panels = {cid: png for cid, png in old_panels.items() if png.is_file()}
+    for col in ("label", "label_class", "label_agreement", "label_explanation"):
+        cands[col] = [pol.at[c, col] if c in pol.index else np.nan for c in cands["candidate"]]
+    images = {cid: untitled(png) for cid, png in old_panels.items()}
+    for png in old_panels.values():
+        png.unlink()
+    sections = []
+    for lab, cid in first_holders(cands).items():
+        if cid not in images:
+            sections += [f"### Skill: {lab}", "", f"_No panel: {cid} had none in the run._", ""]
+            continue
+        fig = figures._new_figure(6.4, 6.4 * images[cid].shape[0] / images[cid].shape[1] + 0.3)
+        ax = fig.subplots()
+        ax.imshow(images[cid])
+        ax.set_axis_off()
+        fig.suptitle(f"{lab} ({cid}, episode 0)")
+        png = figures.save_figure(fig, out / "figures" / panel_stem(lab), formats=("png",))[0]
+        sections += [f"### Skill: {lab}", "", f"![{lab}](figures/{png.name})", ""]
+    figures.save_figure(
+        figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
+    )
+    commit = source_commit() or "unknown"
+    note = (
+        f"Labels re-made from the committed episode features by `python paper_repro/export.py "
+        f"--relabel {out}` with the labeller of commit `{commit}`; the skill panels are the "
+        "run's, re-titled."
+    )
+    md = report.split("\n## Figures\n")[0]
+    md = _section(md, "## Labels against the paper", [
+        note, "", paper_comparison(cands, "figures/weight_map.png"), "",
+        f"Speed reference (fast / base / slow): {model.speed.describe()}.", "",
+    ])  # fmt: skip
+    figs = "## Figures\n" + report.split("\n## Figures\n", 1)[1]
+    keep = figs.split("\n### Skill: ")[0].rstrip("\n").splitlines()
+    rest = figs[figs.index("\n## Skill library") :].lstrip("\n")
+    md = md.rstrip("\n") + "\n\n" + "\n".join(keep + [""] + sections) + "\n" + rest
+    cols = [c for c in TABLE_COLUMNS if c in cands]
+    table = markdown_table(cands[cols])
+    why = [f"- **{r.candidate}** ({r.label}): {r.label_explanation}" for r in cands.itertuples()]
+    md = _section(md, "## Candidates", [table, "", "### Label explanations", "", *why, ""])
+    cands.to_csv(out / "candidates.csv", index=False)
+    episodes.to_csv(out / "episodes.csv", index=False)
+    (out / "report.md").write_text(md)
+    found = {**saved, **findings(cands)}
+    found["relabelled"] = {"commit": commit, "speed": model.speed.describe()}
+    (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
+    (out / "README.md").write_text(readme(found, out.name) + "\n" + note + "\n")
+    return found
+
+
+def untitled(png: Path) -> np.ndarray:
+    """A figure's image without its title: everything above the first blank band of rows under
+    the title's text is cut."""
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(png)[..., :3]
+    ink = (img < 0.9).any(axis=(1, 2))
+    rows = np.flatnonzero(ink)
+    after = np.flatnonzero(~ink[rows[0] :]) if len(rows) else []
+    if not len(after):
+        raise ValueError(f"{png}: no title above a blank band to cut")
+    return img[rows[0] + after[0] :]
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run", type=Path)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--command", required=True, help="the command that made the run")
+    ap.add_argument("run", type=Path, help="the run store (with --relabel: the export)")
+    ap.add_argument("--out", type=Path)
+    ap.add_argument("--command", help="the command that made the run")
     ap.add_argument("--wall-s", type=float, default=None, help="its wall time, seconds")
+    ap.add_argument(
+        "--relabel", action="store_true", help="label a committed export anew (see relabel)"
+    )
     args = ap.parse_args(argv)
-    f = export(args.run, args.out, args.command, args.wall_s)
+    if args.relabel:
+        f = relabel(args.run)
+    elif args.out is None or args.command is None:
+        ap.error("--out and --command are needed to export a run (or give --relabel EXPORT)")
+    else:
+        f = export(args.run, args.out, args.command, args.wall_s)
     print(json.dumps({k: v for k, v in f.items() if k != "provenance"}, indent=1, default=str))
     return 0
 

@@ -93,6 +93,8 @@ def pour_speed_table(candidates: pd.DataFrame) -> pd.DataFrame | None:
     if "label" not in candidates or "time_to_target_mean" not in candidates:
         return None
     label = candidates["label"].fillna("").astype(str).str.lower()
+    if "label_class" in candidates:  # a near miss ("slow pour, not at rest") is no slow pour
+        label = label.where(candidates["label_class"] == "original", "")
     rows = []
     for kind, paper in PAPER_TIME_TO_TARGET.items():
         m = label.str.contains(kind)

@@ -132,3 +132,55 @@ def test_the_learnt_grid_is_named_as_the_rubric_says():
             assert rate[cid] >= 0.5, (cid, row["label_explanation"])
         elif cid in rate:
             assert rate[cid] <= 0.5, (cid, row["label_explanation"])
+
+
+@pytest.fixture(scope="module")
+def quick_labels():
+    """The committed quick grid's episodes, labelled anew by a model fitted on them, and its
+    policies' labels (candidate -> row)."""
+    feats, task = _quick_episodes_or_skip()
+    committed = feats[["label", "label_class"]].copy()
+    feats = feats.drop(columns=["label", "label_class"])
+    out = fit_label_model(feats, task=task).apply(feats)
+    return feats, committed, out, policy_labels(out).set_index("candidate")
+
+
+def _policy_with(feats: pd.DataFrame, **mask) -> str:
+    """The one candidate of the quick grid whose episodes' medians satisfy every (low, high)."""
+    med = feats.groupby("candidate").median(numeric_only=True)
+    ok = np.ones(len(med), bool)
+    for k, (lo, hi) in mask.items():
+        ok &= (med[k] >= lo).to_numpy() & (med[k] <= hi).to_numpy()
+    assert ok.sum() == 1, med.index[ok].tolist()
+    return str(med.index[ok][0])
+
+
+@pytest.mark.slow
+def test_learnt_near_misses_are_named_for_what_they_are(quick_labels):
+    """On the learnt grid: a policy that stops at 0.76 x the target is no policy, saying so; one
+    that pours the target and then shakes the glass is named that pour and the shaking; one
+    that tops up to the target after tipping back (dosed) is a slow pour variant; none of
+    them is a skill for another task."""
+    feats, _, _, pol = quick_labels
+    under = _policy_with(feats, container_x=(0.0, 0.79), poured_fraction=(0.3, 1.0))
+    assert pol.at[under, "label"] == "no policy", pol.at[under, "label_explanation"]
+    assert "fills 0.76x the target (accurate: 0.80-1.30x)" in pol.at[under, "label_explanation"]
+    assert "a failed pour with no pattern of its own" in pol.at[under, "label_explanation"]
+    shakes = _policy_with(feats, shake_rms=(naming.SHAKE_RMS_MIN, 1.0), flow_stopped=(1, 1))
+    assert pol.at[shakes, "label"] == "base pour, then shakes", pol.at[shakes, "label_explanation"]
+    assert pol.at[shakes, "label_class"] == "none"
+    dosed = _policy_with(feats, stream_s=(3.0, 10.0), flow_stopped=(1, 1))  # tops up at 6.7 s
+    name = pol.at[dosed, "label"]
+    assert name.startswith("slow pour, ") and naming.label_class(name) == "none", name
+    assert not (pol["label_class"] == "other").any(), pol.loc[pol["label_class"] == "other"]
+
+
+@pytest.mark.slow
+def test_the_committed_quick_labels_are_this_labellers(quick_labels):
+    """The labels committed with the quick grid are what this evorew's labeller gives from the
+    committed features: a change of the labeller is followed by a relabel of the export."""
+    _, committed, out, _ = quick_labels
+    assert (out["label"].to_numpy() == committed["label"].to_numpy()).all(), (
+        "the committed quick labels are stale: run "
+        "python paper_repro/export.py --relabel paper_repro/results/quick"
+    )
