@@ -67,6 +67,7 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
+    ap.add_argument("--save-dir", default=None, help="write each member's checkpoint here")
     args = ap.parse_args()
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
@@ -74,7 +75,7 @@ def main() -> None:
     base = RewardWeights()
     seeds = [int(v) for v in args.seeds.split(",")]
     pairs = [(float(w), base.w_e) for w in args.w_t.split(",")]
-    pairs += [(base.w_t, float(w)) for w in args.w_e.split(",") if args.w_e]
+    pairs += [(base.w_t, float(w)) for w in args.w_e.split(",") if w]
     pairs = list(dict.fromkeys(pairs))
     members = [(wt, we, s) for wt, we in pairs for s in seeds]
     weights = np.array([RewardWeights(base.w_a, wt, we).as_array() for wt, we, _ in members])
@@ -102,6 +103,10 @@ def main() -> None:
         "parked x, z m"
     )
     out = {}
+    if args.save_dir:
+        Path(args.save_dir).mkdir(parents=True, exist_ok=True)
+        for (wt, we, s), ck in zip(members, res.checkpoints):
+            ck.save(Path(args.save_dir) / f"wt{wt}-we{we}-s{s}.npz")
     for (wt, we, s), ck in zip(members, res.checkpoints):
         recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")
         r = out[(wt, we, s)] = summarise(recs)

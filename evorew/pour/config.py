@@ -101,10 +101,13 @@ class TaskConfig:
     (BENCHMARKS.md)."""
     pose_turn_range: float = 0.6
     """``glass_pose``: yaw and side roll at an action of +-1, rad."""
-    pose_filter_s: float = 0.1
+    pose_filter_s: float = 0.3
     """``glass_pose``: time constant of the first-order filter on the asked-for pose, s (0: none).
-    It averages per-step exploration noise before the rate limiter, so that the deterministic
-    policy does what the stochastic one learnt to do (BENCHMARKS.md)."""
+    It averages per-step exploration noise, so that the deterministic policy does what the
+    stochastic one learnt to do. With the Panda's own limits as the only rate limit, 0.1 s let
+    the noise shake the glass near the liquid's 3.6 Hz slosh mode, the stochastic policy poured
+    with the surges and its deterministic mean stopped at 0.3-0.8 x the target; 0.3 s (gain
+    0.15 at 3.6 Hz) gave the best learnt pours (BENCHMARKS.md)."""
     pose_speed: float = 1.7
     """``glass_pose``: the commanded centre moves at most this fast, m/s: the Panda's Cartesian
     translation limit (Franka FCI documentation, "Limits for Panda": 1.7 m/s). The joint

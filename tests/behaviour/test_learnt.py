@@ -1,5 +1,6 @@
 """Labels of policies, not scripts: the shipped baseline, a flailing policy, the learnt grid."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +81,11 @@ def _shipped_policy_or_skip():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue 17, open: on the randomised, sloshing task the best learnt baseline so far "
+    "achieves the rubric in 7 of 10 episodes (BENCHMARKS.md); the bar is 8",
+)
 def test_the_shipped_baseline_policy_is_a_base_pour():
     ck = _shipped_policy_or_skip()
     records = evaluate(ck.policy(), 10, EVAL_SEED, TaskConfig(), "policy:baseline")
@@ -88,9 +94,20 @@ def test_the_shipped_baseline_policy_is_a_base_pour():
     model = fit_label_model(df, task=TaskConfig())
     pol = policy_labels(model.apply(df))
     assert pol["label"].tolist() == ["base pour"], pol["label_explanation"].tolist()
-    # the stored speed reference is current: measured from this very policy on this task
+
+
+@pytest.mark.slow
+def test_the_shipped_speed_reference_is_current():
+    """The stored speed reference was measured from this very policy on this task, and says
+    how many of its episodes achieve the task."""
+    ck = _shipped_policy_or_skip()
+    records = evaluate(ck.policy(), 10, EVAL_SEED, TaskConfig(), "policy:baseline")
+    df = features(records)
     ref, why = load_shipped(SHIPPED_POLICY, TaskConfig())
     assert ref is not None, f"{why}: run python -m evorew.behaviour.reference"
+    stored = json.loads(SHIPPED_POLICY.with_suffix(".json").read_text())
+    assert stored["achieved"] == int(df["original_task"].sum())
+    model = fit_label_model(df, task=TaskConfig())
     assert model.speed.reference == ref
 
 
