@@ -1,6 +1,7 @@
-"""evorew as an installed package: the wheel carries the shipped assets and the config profiles,
-:mod:`evorew.resources` finds them through the package from any directory (a user's explicit
-path still wins), and ``evorew --version`` names the libraries every run records."""
+"""evorew as an installed package: the sdist and the wheel carry the shipped assets and the
+config profiles, :mod:`evorew.resources` finds them through the package from any directory (a
+user's explicit path still wins), and ``evorew --version`` names the libraries every run
+records."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tarfile
 import zipfile
 from importlib import metadata
 from pathlib import Path
@@ -26,6 +28,11 @@ from evorew.versions import PINNED
 ROOT = Path(__file__).resolve().parents[1]
 #: What a checkout may hold besides its sources (not copied to build the wheel from).
 BUILD_OUTPUTS = (".git", ".venv", "venv", "build", "dist", "*.egg-info", "runs", "__pycache__")
+
+
+def _shipped() -> list[Path]:
+    """The files of the repository's assets/ (the single source of the shipped assets)."""
+    return sorted(p for p in (ROOT / "assets").iterdir() if p.is_file())
 
 
 def test_the_checkout_resolves_its_own_assets_and_profiles(tmp_path, monkeypatch):
@@ -103,22 +110,30 @@ def test_readme_package_install_is_what_ci_runs():
 
 
 @pytest.mark.slow
-def test_the_wheel_carries_assets_and_configs_and_finds_them_anywhere(tmp_path):
+def test_the_sdist_and_its_wheel_carry_assets_and_configs_and_find_them_anywhere(tmp_path):
     # built from a copy of the sources: setuptools builds in-tree, and a build/ left by an
-    # earlier build would hide what this one misses
-    src, wheels = tmp_path / "src", tmp_path / "wheels"
+    # earlier build would hide what this one misses; `build` makes the sdist, then the wheel
+    # from the unpacked sdist (so both must carry everything)
+    src, dist = tmp_path / "src", tmp_path / "dist"
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*BUILD_OUTPUTS))
     proc = subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", str(src), "-w", str(wheels)],
+        [sys.executable, "-m", "build", "--outdir", str(dist), str(src)],
         capture_output=True,
         text=True,
         timeout=600,
     )
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    (wheel,) = wheels.glob("evorew-*.whl")
+    assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
+    (sdist,) = dist.glob("evorew-*.tar.gz")
+    with tarfile.open(sdist) as tar:
+        top = sdist.name.removesuffix(".tar.gz")
+        names = set(tar.getnames())
+        for asset in _shipped():
+            assert f"{top}/assets/{asset.name}" in names, f"{sdist.name} lacks assets/{asset.name}"
+        assert f"{top}/evorew/configs/demo.toml" in names
+    (wheel,) = dist.glob("evorew-*.whl")
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
-        for asset in sorted(p for p in (ROOT / "assets").iterdir() if p.is_file()):
+        for asset in _shipped():
             inside = f"evorew/assets/{asset.name}"
             assert inside in names, f"{wheel.name} lacks {inside}"
             assert z.read(inside) == asset.read_bytes(), f"{inside} differs from {asset}"
@@ -158,7 +173,7 @@ def test_the_wheel_carries_assets_and_configs_and_finds_them_anywhere(tmp_path):
         env={"PYTHONPATH": str(site), "PATH": os.environ["PATH"]},
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     found = json.loads(proc.stdout.strip().splitlines()[-1])
