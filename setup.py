@@ -10,5 +10,5 @@ PACKAGES = find_namespace_packages(include=["evorew*"], exclude=["*__pycache__*"
 setup(
     packages=[*PACKAGES, "evorew.assets"],
     package_dir={"evorew.assets": "assets"},
-    package_data={"evorew": ["configs/*.toml"], "evorew.assets": ["*"]},
+    package_data={"evorew": ["configs/*.toml"], "evorew.assets": ["**/*"]},
 )

@@ -41,15 +41,15 @@ def assets_dir() -> Path:
 
 
 def asset(name: str) -> Path:
-    """Path of the shipped asset ``name`` (e.g. ``baseline_pour.npz``); it may not exist (see
-    :func:`resolve` for a checked lookup)."""
+    """Path of the shipped asset ``name`` (e.g. ``baseline_pour.npz``, or ``sub/file`` in a
+    subfolder); it may not exist (see :func:`resolve` for a checked lookup)."""
     return assets_dir() / name
 
 
 def shipped_assets() -> list[str]:
-    """Names of the shipped assets present."""
+    """Names of the shipped assets present (``sub/file`` for those in subfolders)."""
     d = assets_dir()
-    return sorted(p.name for p in d.iterdir() if p.is_file()) if d.is_dir() else []
+    return sorted(p.relative_to(d).as_posix() for p in d.rglob("*") if p.is_file())
 
 
 def resolve(path: str | os.PathLike, what: str = "file", kind: str = "an existing file") -> Path:
@@ -65,14 +65,15 @@ def resolve(path: str | os.PathLike, what: str = "file", kind: str = "an existin
         return given.resolve()
     looked = [str(given.resolve())]
     parts = given.parts
-    if not given.is_absolute() and len(parts) == 2 and parts[0] == ASSETS:
-        shipped = asset(parts[1])
+    if not given.is_absolute() and len(parts) >= 2 and parts[0] == ASSETS:
+        name = "/".join(parts[1:])
+        shipped = asset(name)
         if shipped.is_file():
             return shipped
         looked.append(str(shipped))
         hint = (
             f"evorew ships {shipped_assets()} in {assets_dir()} (reinstall evorew if "
-            f"{parts[1]} should be among them), or give the path of {kind}"
+            f"{name} should be among them), or give the path of {kind}"
         )
     else:
         hint = f"give the path of {kind} (or assets/<name>: one of {shipped_assets()} it ships)"

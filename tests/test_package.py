@@ -32,7 +32,7 @@ BUILD_OUTPUTS = (".git", ".venv", "venv", "build", "dist", "*.egg-info", "runs",
 
 def _shipped() -> list[Path]:
     """The files of the repository's assets/ (the single source of the shipped assets)."""
-    return sorted(p for p in (ROOT / "assets").iterdir() if p.is_file())
+    return sorted(p for p in (ROOT / "assets").rglob("*") if p.is_file())
 
 
 def test_the_checkout_resolves_its_own_assets_and_profiles(tmp_path, monkeypatch):
@@ -116,6 +116,9 @@ def test_the_sdist_and_its_wheel_carry_assets_and_configs_and_find_them_anywhere
     # from the unpacked sdist (so both must carry everything)
     src, dist = tmp_path / "src", tmp_path / "dist"
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*BUILD_OUTPUTS))
+    # whatever assets/ holds ships, subfolders too (a file added here only)
+    (src / "assets" / "sub").mkdir()
+    (src / "assets" / "sub" / "probe.txt").write_text("probe")
     proc = subprocess.run(
         [sys.executable, "-m", "build", "--outdir", str(dist), str(src)],
         capture_output=True,
@@ -128,15 +131,18 @@ def test_the_sdist_and_its_wheel_carry_assets_and_configs_and_find_them_anywhere
         top = sdist.name.removesuffix(".tar.gz")
         names = set(tar.getnames())
         for asset in _shipped():
-            assert f"{top}/assets/{asset.name}" in names, f"{sdist.name} lacks assets/{asset.name}"
+            name = asset.relative_to(ROOT).as_posix()
+            assert f"{top}/{name}" in names, f"{sdist.name} lacks {name}"
         assert f"{top}/evorew/configs/demo.toml" in names
+        assert f"{top}/assets/sub/probe.txt" in names
     (wheel,) = dist.glob("evorew-*.whl")
     with zipfile.ZipFile(wheel) as z:
         names = set(z.namelist())
         for asset in _shipped():
-            inside = f"evorew/assets/{asset.name}"
+            inside = f"evorew/{asset.relative_to(ROOT).as_posix()}"
             assert inside in names, f"{wheel.name} lacks {inside}"
             assert z.read(inside) == asset.read_bytes(), f"{inside} differs from {asset}"
+        assert z.read("evorew/assets/sub/probe.txt") == b"probe"
         for config in (ROOT / "evorew" / "configs").glob("*.toml"):
             assert f"evorew/configs/{config.name}" in names
         for module in (ROOT / "evorew").rglob("*.py"):
@@ -163,6 +169,7 @@ def test_the_sdist_and_its_wheel_carry_assets_and_configs_and_find_them_anywhere
         " 'assets': str(resources.assets_dir()),"
         " 'init_from': str(resources.resolve('assets/baseline_pour.npz')),"
         " 'profile': str(resources.profile('demo')),"
+        " 'probe': str(resources.resolve('assets/sub/probe.txt')),"
         " 'policy': str(SHIPPED_POLICY),"
         " 'reference': load_shipped(SHIPPED_POLICY, TaskConfig())[1],"
         " 'commit': versions.source_commit()}))\n"
@@ -182,6 +189,7 @@ def test_the_sdist_and_its_wheel_carry_assets_and_configs_and_find_them_anywhere
     assert found["assets"] == str(pkg / "assets")
     assert found["init_from"] == found["policy"] == str(pkg / "assets" / "baseline_pour.npz")
     assert found["profile"] == str(pkg / "configs" / "demo.toml")
+    assert found["probe"] == str(pkg / "assets" / "sub" / "probe.txt")
     assert found["commit"] == ""
     # the speed reference (the JSON next to the policy) loads from the package as it does here
     assert found["reference"] == load_shipped(SHIPPED_POLICY, TaskConfig())[1]
