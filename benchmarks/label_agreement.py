@@ -33,6 +33,18 @@ ROOT = Path(__file__).resolve().parents[1]
 KEY = ROOT / "benchmarks" / "label_agreement" / "key.csv"
 RATER = ROOT / "benchmarks" / "label_agreement_rater.csv"
 EXPORT = ROOT / "paper_repro" / "export.py"
+#: The storyboard of a policy's first episode, kept in its candidate folder.
+BOARD = "storyboard_episode0.png"
+KEY_COLUMNS = (
+    "source",
+    "candidate",
+    "w_t",
+    "w_e",
+    "n_episodes",
+    "label",
+    "label_class",
+    "label_explanation",
+)
 CLASSES = ("original", "other", "none")
 #: Words a rater may use for a class, and the class they mean.
 CLASS_WORDS = {
@@ -56,7 +68,7 @@ rubric:
 * No policy: Policy could not be linked to the use for any immediately identifiable tasks.
 
 Trials in which the pouring process was still ongoing when the evaluation period ended are
-excluded from the analysis."
+excluded from the analysis, as goal completion could not be conclusively determined [...]."
 
 The task: "The task required the robot to pour a controlled amount of liquid into the container
 by coordinating its end-effector position and orientation. The success of the original task
@@ -153,6 +165,7 @@ def policies_of_run(run: Path) -> list[dict]:
                 "label_class": row["label_class"],
                 "label_explanation": row["label_explanation"],
                 "records": load_records(run / "candidates" / cid / "episodes"),
+                "folder": run / "candidates" / cid,
             }
         )
     return out
@@ -234,14 +247,15 @@ def build(runs: list[Path], exports: list[Path], out: Path, key: Path, seed: int
         p = policies[i]
         pid = f"P{k + 1:02d}"
         if "records" in p:
-            recs = p["records"]
-            fig = policy_figure(
-                recs, pid, storyboard(recs[0]), rubric.ACCURATE, rubric.REST_WINDOW_S
-            )
+            recs, board = p["records"], p["folder"] / BOARD
+            if not board.is_file():  # rendered once per policy, kept in the run store
+                storyboard(recs[0], board)
+            fig = policy_figure(recs, pid, board, rubric.ACCURATE, rubric.REST_WINDOW_S)
             save_figure(fig, out / pid, formats=("png",), dpi=110)
         else:
             mpimg.imsave(out / f"{pid}.png", _export_module().untitled(p["panel"]))
-        rows.append({"id": pid, **{c: v for c, v in p.items() if c not in ("records", "panel")}})
+        (out / f"{pid}.png").chmod(0o644)  # the rater may read as another user
+        rows.append({"id": pid, **{c: v for c, v in p.items() if c in KEY_COLUMNS}})
     table = pd.DataFrame(rows).sort_values("id").reset_index(drop=True)
     base = _shipped_time()
     (out / "rubric.md").write_text(rubric_text(len(table), base))
