@@ -214,7 +214,7 @@ def readme(f: dict, name: str) -> str:
         "## What it shows",
         "",
         f"- **Distinct labels**: {len(f['distinct_labels'])} "
-        f"({', '.join(f['distinct_labels'])}) among {f['policies']} policies "
+        f"({'; '.join(f['distinct_labels'])}) among {f['policies']} policies "
         f"({f['failed']} failed).",
         f"- **Classes** (run, and the paper's 16 / 4 / 5 of 25 scaled to {n}): original task "
         f"{c['original']} ({pc['original'] * n / 25:.1f}), other tasks {c['other']} "
@@ -323,7 +323,7 @@ def relabel(out: Path) -> dict:
         ax.imshow(images[cid])
         ax.set_axis_off()
         fig.suptitle(f"{lab} ({cid}, episode 0)")
-        png = figures.save_figure(fig, out / "figures" / panel_stem(lab), formats=("png",))[0]
+        png = figures.save_figure(fig, out / "figures" / panel_stem(lab), ("png",), dpi=110)[0]
         sections += [f"### Skill: {lab}", "", f"![{lab}](figures/{png.name})", ""]
     figures.save_figure(
         figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
