@@ -295,6 +295,7 @@ def relabel(out: Path) -> dict:
     from evorew.record.report import TABLE_COLUMNS, markdown_table, paper_comparison
     from evorew.versions import source_commit
 
+    commit = source_commit() or "unknown"  # before the export's own files change
     cands = pd.read_csv(out / "candidates.csv")
     episodes = pd.read_csv(out / "episodes.csv")
     saved = json.loads((out / "findings.json").read_text())
@@ -328,7 +329,6 @@ def relabel(out: Path) -> dict:
     figures.save_figure(
         figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
     )
-    commit = source_commit() or "unknown"
     note = (
         f"Labels re-made from the committed episode features by `python paper_repro/export.py "
         f"--relabel {out}` with the labeller of commit `{commit}`; the skill panels are the "
