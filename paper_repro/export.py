@@ -214,7 +214,7 @@ def readme(f: dict, name: str) -> str:
         "## What it shows",
         "",
         f"- **Distinct labels**: {len(f['distinct_labels'])} "
-        f"({', '.join(f['distinct_labels'])}) among {f['policies']} policies "
+        f"({'; '.join(f['distinct_labels'])}) among {f['policies']} policies "
         f"({f['failed']} failed).",
         f"- **Classes** (run, and the paper's 16 / 4 / 5 of 25 scaled to {n}): original task "
         f"{c['original']} ({pc['original'] * n / 25:.1f}), other tasks {c['other']} "
@@ -295,6 +295,7 @@ def relabel(out: Path) -> dict:
     from evorew.record.report import TABLE_COLUMNS, markdown_table, paper_comparison
     from evorew.versions import source_commit
 
+    commit = source_commit() or "unknown"  # before the export's own files change
     cands = pd.read_csv(out / "candidates.csv")
     episodes = pd.read_csv(out / "episodes.csv")
     saved = json.loads((out / "findings.json").read_text())
@@ -323,12 +324,11 @@ def relabel(out: Path) -> dict:
         ax.imshow(images[cid])
         ax.set_axis_off()
         fig.suptitle(f"{lab} ({cid}, episode 0)")
-        png = figures.save_figure(fig, out / "figures" / panel_stem(lab), formats=("png",))[0]
+        png = figures.save_figure(fig, out / "figures" / panel_stem(lab), ("png",), dpi=110)[0]
         sections += [f"### Skill: {lab}", "", f"![{lab}](figures/{png.name})", ""]
     figures.save_figure(
         figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
     )
-    commit = source_commit() or "unknown"
     note = (
         f"Labels re-made from the committed episode features by `python paper_repro/export.py "
         f"--relabel {out}` with the labeller of commit `{commit}`; the skill panels are the "
