@@ -61,6 +61,22 @@ def continuous_rpy(rpy: np.ndarray) -> np.ndarray:
     return out
 
 
+#: The per-step columns a rollout samples (``[N, T, ...]`` once stacked).
+COLUMNS = (
+    "ee_pos",
+    "glass_mat",
+    "scale_force",
+    "torques",
+    "joint_pos",
+    "accuracy",
+    "effort",
+    "outcomes",
+    "particle_pos",
+    "link_pos",
+    "classes",
+)
+
+
 def rollout(
     env: BatchEnv,
     controller: Controller,
@@ -73,58 +89,30 @@ def rollout(
     Args:
       env: a BatchEnv built with ``autoreset=False``.
       controller: see :data:`Controller`.
-      seed: reset seed (the per-episode initial poses derive from it).
+      seed: reset seed (the per-episode initial poses and drawn liquids derive from it).
       sources: [N] provenance of each episode, e.g. ``"policy:g03-s1"`` or ``"script:base_pour"``.
       extra_meta: [N] dicts merged into each record's ``meta``.
     """
     if env.autoreset:
         raise ValueError("rollout needs a BatchEnv with autoreset=False")
-    n, cfg, lay = env.num_envs, env.config, env.layout
+    n = env.num_envs
     if len(sources) != n:
         raise ValueError(f"need one source per simulation ({n}), got {len(sources)}")
     obs = env.reset(seed)
-    steps = cfg.episode_steps
     gpos0, gmat0 = env.glass_pose()
-    cols: dict[str, list] = {
-        k: []
-        for k in (
-            "ee_pos",
-            "glass_mat",
-            "scale_force",
-            "torques",
-            "joint_pos",
-            "accuracy",
-            "effort",
-            "outcomes",
-            "particle_pos",
-            "link_pos",
-            "classes",
-        )
-    }
+    cols: dict[str, list] = {k: [] for k in COLUMNS}
     warnings: list[list[str]] = [[] for _ in range(n)]
     over_speed = np.zeros((n, 7))  # the largest |qdot| / velocity limit seen per joint
-    for k in range(steps):
-        action = controller(env, obs)
-        obs, _, _, info = env.step(action)
-        m = env.last
+    for k in range(env.config.episode_steps):
+        obs, _, _, info = env.step(controller(env, obs))
         for i in np.flatnonzero(info["diverged"]):
             warnings[i].append(
                 f"physics diverged at t={(k + 1) * env.control_dt:.2f} s; the simulation was reset"
             )
             env.reset_sims(np.array([i]))
-        gpos, gmat = env.glass_pose()
-        cols["ee_pos"].append(gpos - gpos0)
-        cols["glass_mat"].append(gmat)
-        cols["scale_force"].append(m.scale_force)
-        cols["torques"].append(env.sim.actuator_force[:, :7].copy())
-        cols["joint_pos"].append(env.sim.qpos[:, lay.arm_qpos].copy())
-        cols["accuracy"].append(m.accuracy)
-        cols["effort"].append(m.effort)
-        cols["outcomes"].append(m.counts)
-        cols["particle_pos"].append(env.particle_pos().astype(np.float32))
-        cols["link_pos"].append(env.sim.xpos[:, lay.link_bodies].astype(np.float32))
-        cols["classes"].append(m.classes)
-        over_speed = np.maximum(over_speed, np.abs(env.sim.qvel[:, lay.arm_dof]) / robot.QD_MAX)
+        _sample(env, gpos0, cols)
+        speed = np.abs(env.sim.qvel[:, env.layout.arm_dof]) / robot.QD_MAX
+        over_speed = np.maximum(over_speed, speed)
     for i, j in zip(*np.nonzero(over_speed > 1.0)):
         # MuJoCo does not enforce the Panda's joint velocity limits; the record says so
         warnings[i].append(
@@ -132,11 +120,41 @@ def rollout(
             f"{robot.QD_MAX[j]} rad/s)"
         )
     arr = {k: np.stack(v, axis=1) for k, v in cols.items()}  # [N, T, ...]
-    speed = np.linalg.norm(env.sim.qvel[:, lay.particle_dof], axis=-1)  # [N, P]
+    still = _still_pouring(env, arr)
+    meta = _meta(env, seed, sources, gpos0, extra_meta)
+    return [_record(arr, i, gmat0[i], still[i], warnings[i], meta[i]) for i in range(n)]
+
+
+def _sample(env: BatchEnv, gpos0: np.ndarray, cols: dict[str, list]) -> None:
+    """Append the state after this control step to the per-step columns."""
+    m, lay = env.last, env.layout
+    gpos, gmat = env.glass_pose()
+    cols["ee_pos"].append(gpos - gpos0)
+    cols["glass_mat"].append(gmat)
+    cols["scale_force"].append(m.scale_force)
+    cols["torques"].append(env.sim.actuator_force[:, :7].copy())
+    cols["joint_pos"].append(env.sim.qpos[:, lay.arm_qpos].copy())
+    cols["accuracy"].append(m.accuracy)
+    cols["effort"].append(m.effort)
+    cols["outcomes"].append(m.counts)
+    cols["particle_pos"].append(env.particle_pos().astype(np.float32))
+    cols["link_pos"].append(env.sim.xpos[:, lay.link_bodies].astype(np.float32))
+    cols["classes"].append(m.classes)
+
+
+def _still_pouring(env: BatchEnv, arr: dict[str, np.ndarray]) -> np.ndarray:
+    """[N] bool: the glass lost a particle in the closing window, or a poured one still moves."""
+    speed = np.linalg.norm(env.sim.qvel[:, env.layout.particle_dof], axis=-1)  # [N, P]
     window = max(1, int(round(STILL_POURING_WINDOW / env.control_dt)))
-    glass_counts = arr["outcomes"][:, :, GLASS]
-    time = (np.arange(steps) + 1) * env.control_dt
-    meta_base = {
+    glass = arr["outcomes"][:, :, GLASS]
+    moving = ((arr["classes"][:, -1] != GLASS) & (speed > SETTLED_SPEED)).any(-1)
+    return (glass[:, -window] > glass[:, -1]) | moving
+
+
+def _meta(env: BatchEnv, seed: int, sources, gpos0, extra_meta) -> list[dict]:
+    """Each episode's ``meta``: the task, what the episode drew, its provenance."""
+    cfg = env.config
+    base = {
         "control_dt": env.control_dt,
         "gravity": GRAVITY,
         "target_mass": cfg.target_mass,
@@ -149,19 +167,12 @@ def rollout(
         "seed": seed,
         "versions": library_versions(),
     }
-    records = []
-    for i in range(n):
-        # R_0^T R_t: the rotation since the start in the glass's initial frame, whose x axis is
-        # the tipping axis at the home pose, so roll is the pour tilt and pitch stays away from
-        # the +-90 degree gimbal lock of roll-pitch-yaw
-        rel = np.einsum("ji,tjk->tik", gmat0[i], arr["glass_mat"][i])
-        rpy = continuous_rpy(rpy_from_mat(rel))
-        moving = (arr["classes"][i, -1] != GLASS) & (speed[i] > SETTLED_SPEED)
-        still = bool(glass_counts[i, -window] > glass_counts[i, -1]) or bool(moving.any())
+    out = []
+    for i in range(env.num_envs):
         drawn = env.episode_params(i)
-        container = {**meta_base["container"], "center": drawn.pop("container_centre")}
+        container = {**base["container"], "center": drawn.pop("container_centre")}
         meta = {
-            **meta_base,
+            **base,
             **drawn,
             "container": container,
             "episode": i,
@@ -170,27 +181,35 @@ def rollout(
         }
         if extra_meta:
             meta.update(extra_meta[i])
-        records.append(
-            EpisodeRecord(
-                time=time,
-                ee_pos=arr["ee_pos"][i],
-                ee_rpy=rpy,
-                scale_force=arr["scale_force"][i],
-                torques=arr["torques"][i],
-                joint_pos=arr["joint_pos"][i],
-                accuracy=arr["accuracy"][i],
-                effort=arr["effort"][i],
-                outcomes=arr["outcomes"][i],
-                particle_pos=arr["particle_pos"][i],
-                link_pos=arr["link_pos"][i],
-                glass_quat=_mat_to_quat(arr["glass_mat"][i]),
-                final_class=arr["classes"][i, -1].astype(np.int8),
-                still_pouring=still,
-                warnings=tuple(warnings[i]),
-                meta=meta,
-            )
-        )
-    return records
+        out.append(meta)
+    return out
+
+
+def _record(arr, i: int, gmat0: np.ndarray, still: bool, warnings, meta: dict) -> EpisodeRecord:
+    """Episode ``i``'s record from the stacked columns."""
+    # R_0^T R_t: the rotation since the start in the glass's initial frame, whose x axis is
+    # the tipping axis at the home pose, so roll is the pour tilt and pitch stays away from
+    # the +-90 degree gimbal lock of roll-pitch-yaw
+    rel = np.einsum("ji,tjk->tik", gmat0, arr["glass_mat"][i])
+    steps = arr["ee_pos"].shape[1]
+    return EpisodeRecord(
+        time=(np.arange(steps) + 1) * meta["control_dt"],
+        ee_pos=arr["ee_pos"][i],
+        ee_rpy=continuous_rpy(rpy_from_mat(rel)),
+        scale_force=arr["scale_force"][i],
+        torques=arr["torques"][i],
+        joint_pos=arr["joint_pos"][i],
+        accuracy=arr["accuracy"][i],
+        effort=arr["effort"][i],
+        outcomes=arr["outcomes"][i],
+        particle_pos=arr["particle_pos"][i],
+        link_pos=arr["link_pos"][i],
+        glass_quat=_mat_to_quat(arr["glass_mat"][i]),
+        final_class=arr["classes"][i, -1].astype(np.int8),
+        still_pouring=bool(still),
+        warnings=tuple(warnings),
+        meta=meta,
+    )
 
 
 def _mat_to_quat(mat: np.ndarray) -> np.ndarray:
