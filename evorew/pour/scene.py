@@ -81,6 +81,28 @@ def build_scene(config: TaskConfig) -> Scene:
     home = _glass_home(config)
     arena = composer.Arena()
     root = arena.mjcf_model
+    _options(root, config)
+    _floor_and_lights(root)
+    panda = robot.Panda(action_mode=config.action_mode)
+    arena.attach(panda)
+    # The controller is told the nominal liquid as payload (batch.BatchEnv sets the glass's
+    # gravity compensation); the liquid's weight hangs on the glass as a force (batch.hang_liquid).
+    glass = props.Glass()
+    panda.flange_site.attach(glass.mjcf_model).set_attributes(
+        pos=GLASS_IN_FLANGE_POS, quat=GLASS_IN_FLANGE_QUAT
+    )
+    liquid = props.Liquid(
+        n=config.n_particles,
+        radius=config.particle_radius,
+        mass=config.particle_mass,
+    )
+    arena.attach(liquid)
+    scale, centre = _table_and_scale(arena, config, home, glass)
+    _cameras(root, (home + centre) / 2)
+    return Scene(arena, panda, glass, liquid, scale, centre, home)
+
+
+def _options(root, config: TaskConfig) -> None:
     root.option.timestep = config.physics_dt
     root.option.integrator = "implicitfast"
     root.option.cone = "pyramidal"
@@ -90,6 +112,9 @@ def build_scene(config: TaskConfig) -> Scene:
     root.size.memory = "20M"
     root.visual.__getattr__("global").offwidth = 960
     root.visual.__getattr__("global").offheight = 720
+
+
+def _floor_and_lights(root) -> None:
     root.asset.add(
         "texture",
         name="grid",
@@ -116,22 +141,11 @@ def build_scene(config: TaskConfig) -> Scene:
         "light", name="front", pos=[1.6, -1.0, 1.2], dir=[-1, 0.6, -0.6], diffuse=[0.4] * 3
     )
 
-    panda = robot.Panda(action_mode=config.action_mode)
-    arena.attach(panda)
-    # A controller is told the full liquid as payload. The liquid's ghosts in the glass weigh
-    # nothing, so the glass starts compensated for itself only, and batch.pour_liquid adds the
-    # poured liquid to its compensation as it leaves.
-    glass = props.Glass()
-    panda.flange_site.attach(glass.mjcf_model).set_attributes(
-        pos=GLASS_IN_FLANGE_POS, quat=GLASS_IN_FLANGE_QUAT
-    )
-    liquid = props.Liquid(
-        n=config.n_particles,
-        radius=config.particle_radius,
-        mass=config.particle_mass,
-    )
-    arena.attach(liquid)
 
+def _table_and_scale(arena, config: TaskConfig, home: np.ndarray, glass):
+    """The table and the container on its scale; returns the scale entity and the container's
+    inner floor centre [3]."""
+    root = arena.mjcf_model
     # The container stands on a table so that its rim is RIM_CLEARANCE below the glass bottom.
     cx, cy = home[0] + config.container_offset[0], home[1] + config.container_offset[1]
     glass_bottom = home[2] - props.GLASS_INNER_HALF_HEIGHT - 2 * props.GLASS_FLOOR
@@ -159,9 +173,10 @@ def build_scene(config: TaskConfig) -> Scene:
         data="force",
         reduce="netforce",
     )
-    centre = np.array([cx, cy, table_top + props.ScaleContainer.floor_height()])
+    return scale, np.array([cx, cy, table_top + props.ScaleContainer.floor_height()])
 
-    mid = (home + centre) / 2
+
+def _cameras(root, mid: np.ndarray) -> None:
     root.worldbody.add(
         "camera",
         name="pour",
@@ -176,7 +191,6 @@ def build_scene(config: TaskConfig) -> Scene:
         pos=[mid[0], mid[1] - 0.9, mid[2] + 0.2],
         xyaxes=_xyaxes(np.array([0.0, 0.9, -0.2])),
     )
-    return Scene(arena, panda, glass, liquid, scale, centre, home)
 
 
 def _xyaxes(forward: np.ndarray) -> list[float]:
