@@ -41,10 +41,10 @@ RANGES: dict[str, dict[str, tuple[float, float]]] = {
         "stop": (0.55, 0.65),
     },
     "fast_pour": {
-        "omega": (0.9, 1.0),
+        "omega": (1.6, 1.8),
         "tilt": (1.9, 2.0),
         "dx": (0.0, 0.02),
-        "stop": (0.5, 0.6),
+        "stop": (0.35, 0.45),
     },
     "slow_pour": {
         "omega": (0.25, 0.3),

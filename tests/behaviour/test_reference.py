@@ -67,7 +67,7 @@ def test_the_run_median_is_the_last_resort(table, shipped, tmp_path):
     assert notes[1] == "shipped baseline policy: the run's task is unknown, so it is not compared"
     other = dataclasses.replace(TaskConfig(), n_particles=32)
     ref, notes = REF.choose_reference(df, other, shipped[0])
-    assert ref.source == "run median" and "n_particles: 32 vs 24" in notes[1]
+    assert ref.source == "run median" and "n_particles: 32 vs 84" in notes[1]
     assert np.isnan(REF.choose_reference(df.assign(original_task=False), None, None)[0].time_s)
 
 
