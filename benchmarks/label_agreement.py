@@ -141,9 +141,11 @@ A CSV file with one row per figure and the header `id,class,name,reason`:
 
 def policies_of_run(run: Path) -> list[dict]:
     """The done policies of a run store with their records and automatic labels (a label model
-    fitted on the run's episodes, as ``evorew label`` does)."""
+    fitted on the run's episodes, as ``evorew label`` does); policies whose every episode was
+    still pouring at the end are left out, as the paper leaves such trials out."""
     from evorew.behaviour.cli import run_features
     from evorew.behaviour.model import fit_label_model, policy_labels
+    from evorew.behaviour.naming import EXCLUDED
     from evorew.pour.episode import load_records
 
     cands, feats, _ = run_features(run)
@@ -154,6 +156,8 @@ def policies_of_run(run: Path) -> list[dict]:
     weights = cands.set_index("candidate")
     out = []
     for cid, row in pol.iterrows():
+        if row["label"] == EXCLUDED:
+            continue  # still pouring at the end of every episode: left out, as in the paper
         out.append(
             {
                 "source": run.name,
