@@ -32,8 +32,9 @@ numbers it stands out by.
       its median lies away from the median of the run's pours and from that of its other
       failures by at least the feature's floor and :data:`NOVEL_SPREAD` x their interquartile
       range, while its own episodes spread by less than half that distance
-      (:func:`distinct_motion`; shaking counts where it is rhythmic, as for mixing). Standing out only in the rubric's checks (how much, how
-      clean, how still at the end) or in motion after the liquid is out is not a pattern.
+      (:func:`distinct_motion`; shaking counts where it is rhythmic, as for mixing). Standing
+      out only in the rubric's checks (how much, how clean, how still at the end) or in
+      motion after the liquid is out is not a pattern.
    f. A **pour variant** ("near miss"): the episode poured the target cleanly (accurate,
       clean) and missed only the ending. It is named after the pour it made, its speed against
       the same reference, ", dosed" as above and what went wrong at the end (:data:`ENDINGS`,
