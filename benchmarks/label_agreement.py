@@ -143,7 +143,7 @@ def policies_of_run(run: Path) -> list[dict]:
     """The done policies of a run store with their records and automatic labels (a label model
     fitted on the run's episodes, as ``evorew label`` does); policies whose every episode was
     still pouring at the end are left out, as the paper leaves such trials out."""
-    from evorew.behaviour.cli import run_features
+    from evorew.pipeline import run_features
     from evorew.behaviour.model import fit_label_model, policy_labels
     from evorew.behaviour.naming import EXCLUDED
     from evorew.pour.episode import load_records
