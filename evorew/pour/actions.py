@@ -10,17 +10,6 @@
   the pour is careful and stopping it quick), differential IK turns it into joint
   targets (:func:`evorew.pour.kinematics.ik_step`) and the joint servos track them. The effort
   term still reads the joint torques.
-* ``glass_rate`` (A = 6): as ``glass_pose``, but the tilt component is the tilt's *rate*
-  (+-1: ``pose_turn_rate``, the Panda's 2.5 rad/s), integrated into the commanded tilt with no
-  filter; the offsets, yaw and roll stay poses behind the filter, so that a small bias in them
-  does not integrate into a drift of the stream off the container. An action of 0 holds the
-  tilt. This is delta end-effector control (ManiSkill2's ``pd_ee_delta_pose``, robosuite's
-  delta OSC) on the one degree of freedom that sets the pour's pace: per-step exploration
-  noise is integrated, so it reaches the liquid's 3.6 Hz slosh mode with a gain of
-  ``2.5 rad/s / (2 pi 3.6 Hz) = 0.11`` rad per unit action, half the 0.22 that ``glass_pose``
-  passes behind its 0.3 s filter, while the mean action turns the glass at the robot's full
-  rate, so a pour can stop as abruptly as the Panda can (``glass_pose``'s filter smooths every
-  tip-back over 0.3 s).
 * ``torque`` (A = 7): joint torques over ``torque_scale`` of their limits, on top of gravity
   compensation (the paper's choice).
 * ``joint_delta`` (A = 7): changes of the joint servos' targets.
@@ -46,11 +35,7 @@ POSE_COMPONENTS = ("x", "y", "z", "tilt", "yaw", "side")
 
 def action_dim(config: TaskConfig) -> int:
     """Size of the action vector of ``config.action_mode``."""
-    return len(POSE_COMPONENTS) if config.action_mode in POSE_MODES else 7
-
-
-#: Action modes whose action is a glass pose (``glass_pose``) or its rate (``glass_rate``).
-POSE_MODES = ("glass_pose", "glass_rate")
+    return len(POSE_COMPONENTS) if config.action_mode == "glass_pose" else 7
 
 
 @dataclasses.dataclass
@@ -152,7 +137,7 @@ def command_observation(command: Command, config: TaskConfig) -> np.ndarray:
     """[N, A] the controller's state scaled to about [-1, 1], for the observation (the rate
     limiter and the filter make it hidden state): the commanded pose (``glass_pose``), the
     joint targets (``joint_delta``) or the last action (``torque``)."""
-    if config.action_mode in POSE_MODES:
+    if config.action_mode == "glass_pose":
         lo, hi = pose_limits(config)
         return (command.pose - (lo + hi) / 2) / ((hi - lo) / 2)
     if config.action_mode == "joint_delta":
@@ -177,19 +162,10 @@ def action_to_ctrl(
     wanted = pose_from_action(action, config)
     alpha = 1.0 if config.pose_filter_s <= 0 else min(1.0, dt / config.pose_filter_s)
     command.goal = command.goal + alpha * (wanted - command.goal)
-    if config.action_mode == "glass_rate":  # the tilt integrates its rate, unfiltered
-        lo, hi = pose_limits(config)
-        tilt = command.pose[:, 3] + action[:, 3] * config.pose_turn_rate * dt
-        command.goal[:, 3] = np.clip(tilt, lo[3], hi[3])
     up = np.array([config.pose_speed] * 3 + [config.pose_turn_rate] * 3) * dt
     down = up.copy()
     down[3] = config.pose_untilt_rate * dt  # tipping back, to stop the flow, may be quicker
     command.pose = command.pose + np.clip(command.goal - command.pose, -down, up)
-    return _track(command, dt)
-
-
-def _track(command: Command, dt: float) -> np.ndarray:
-    """Joint targets [N, 7] that track ``command.pose`` (IK, then the Panda's joint limits)."""
     wanted_q = kinematics.ik_step(command.target_q, *pose_target(command.pose))
     command.target_q, command.target_qd = limit_joints(
         command.target_q, command.target_qd, wanted_q, dt

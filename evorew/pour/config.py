@@ -6,7 +6,7 @@ import dataclasses
 from typing import ClassVar
 
 #: How actions become controls (``evorew.pour.actions``).
-ACTION_MODES = ("glass_pose", "glass_rate", "torque", "joint_delta")
+ACTION_MODES = ("glass_pose", "torque", "joint_delta")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,8 +85,7 @@ class TaskConfig:
     """Episode length; episodes never end early."""
     action_mode: str = "glass_pose"
     """``glass_pose``: actions are a pose of the glass (offset, tilt, yaw, side roll), rate
-    limited and tracked through IK by the joint servos. ``glass_rate``: the same, but the tilt's action is
-    its rate (delta control of the pouring tilt, unfiltered). ``torque``: joint torques over their
+    limited and tracked through IK by the joint servos. ``torque``: joint torques over their
     limits, on top of gravity compensation (the paper's choice). ``joint_delta``: actions move
     joint targets tracked by the servos. See ``evorew.pour.actions``."""
     pose_position_range: tuple[float, float, float] = (0.15, 0.15, 0.12)

@@ -61,13 +61,6 @@ class PPOConfig:
     """Hidden activation, one of :data:`ACTIVATIONS`."""
     init_log_std: float = 0.0
     """Initial log standard deviation of the Gaussian policy (state independent, per action)."""
-    init_action_mean: tuple[float, ...] = ()
-    """Initial mean action of a fresh policy, one value in [-1, 1] per action component (the
-    bias of the actor's output layer; its weights start near 0, so the untrained policy acts
-    around this), or empty for 0 (CleanRL). With rate actions (``glass_rate``) an action of 0
-    holds the glass still, and exploration around it never tips the glass to the flow; a
-    forward tilt rate here lets the untrained policy find the liquid. An inherited policy keeps
-    its own."""
     final_log_std: float | None = None
     """If set, the policy's log standard deviation is capped after every update by a ceiling
     that stays at ``init_log_std`` for the first ``anneal_start`` of the run, falls linearly
@@ -158,12 +151,6 @@ class PPOConfig:
             raise bad("anneal_end", "a number in (anneal_start, 1]")
         if not _is_num(self.noise_correlation) or not 0 <= self.noise_correlation < 1:
             raise bad("noise_correlation", "a number in [0, 1) (0: white noise)")
-        if isinstance(self.init_action_mean, list):
-            object.__setattr__(self, "init_action_mean", tuple(self.init_action_mean))
-        if not isinstance(self.init_action_mean, tuple) or not all(
-            _is_num(v) and -1 <= v <= 1 for v in self.init_action_mean
-        ):
-            raise bad("init_action_mean", "a tuple of numbers in [-1, 1] (empty: all 0)")
         for name in ("actor_hidden", "critic_hidden"):
             v = tuple(getattr(self, name)) if isinstance(getattr(self, name), list) else None
             if v is not None:

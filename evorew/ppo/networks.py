@@ -6,8 +6,7 @@ stacked, sliced and saved to ``.npz`` by path name.
 
 Parameters: ``{"actor": {"mlp": [layer...], "log_std": [A]}, "critic": {"mlp": [layer...]}}`` with
 ``layer = {"w": [in, out], "b": [out]}``. Initialisation follows CleanRL: orthogonal weights with
-gain sqrt(2) on hidden layers, 0.01 on the actor output and 1.0 on the critic output; zero biases
-(the actor's output bias may start at ``PPOConfig.init_action_mean``).
+gain sqrt(2) on hidden layers, 0.01 on the actor output and 1.0 on the critic output; zero biases.
 
 Actions: the Gaussian sample is unbounded; the environment receives it clipped to [-1, 1]
 (CleanRL's ``ClipAction``), and the log-probability is that of the unclipped sample. The
@@ -52,17 +51,9 @@ def mlp(layers: list[dict], x: jax.Array, activation: str) -> jax.Array:
 def init_params(key: jax.Array, obs_dim: int, act_dim: int, config: PPOConfig) -> Params:
     """Fresh actor and critic parameters."""
     ka, kc = jax.random.split(key)
-    actor_mlp = init_mlp(ka, (obs_dim, *config.actor_hidden, act_dim), 0.01)
-    if config.init_action_mean:
-        if len(config.init_action_mean) != act_dim:
-            raise ValueError(
-                f"PPOConfig.init_action_mean has {len(config.init_action_mean)} values but the "
-                f"environment's actions have {act_dim}; give one per action component or none"
-            )
-        actor_mlp[-1]["b"] = jnp.asarray(config.init_action_mean, jnp.float32)
     return {
         "actor": {
-            "mlp": actor_mlp,
+            "mlp": init_mlp(ka, (obs_dim, *config.actor_hidden, act_dim), 0.01),
             "log_std": jnp.full((act_dim,), config.init_log_std, jnp.float32),
         },
         "critic": {"mlp": init_mlp(kc, (obs_dim, *config.critic_hidden, 1), 1.0)},

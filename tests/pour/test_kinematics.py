@@ -89,39 +89,3 @@ def test_the_tilt_action_tips_the_glass_towards_the_container():
     towards = env.layout.container_centre[:2] - pos0[0, :2]
     assert axis[:2] @ towards / np.linalg.norm(towards) > 0.8
     assert np.arccos(axis[2]) == pytest.approx(1.1, abs=0.1)
-
-
-def test_glass_rate_integrates_the_tilt_and_filters_the_rest():
-    cfg = TaskConfig(action_mode="glass_rate")
-    assert actions.action_dim(cfg) == 6
-    q = np.tile(robot.Q_HOME, (2, 1))
-    cmd = actions.initial_command(q, cfg)
-    lo, hi = actions.pose_limits(cfg)
-    act = np.array([[1.0, -1.0, 0.0, 1.0, 0.0, 0.0], [0.0] * 6])
-    dt = cfg.control_dt
-    actions.action_to_ctrl(act, cmd, cfg, dt)
-    assert cmd.pose[0, 3] == pytest.approx(cfg.pose_turn_rate * dt)  # the tilt at full rate
-    alpha = dt / cfg.pose_filter_s  # the offsets behind the filter, as in glass_pose
-    assert cmd.pose[0, 0] == pytest.approx(alpha * hi[0])
-    np.testing.assert_array_equal(cmd.pose[1], 0.0)  # an action of 0 holds the glass upright
-    for _ in range(400):
-        actions.action_to_ctrl(act, cmd, cfg, dt)
-    np.testing.assert_allclose(cmd.pose[0], [hi[0], lo[1], 0.0, hi[3], 0.0, 0.0], atol=1e-9)
-    # the tip-back is as fast as the tilt: no filter smooths the stop
-    back = np.array([[1.0, -1.0, 0.0, -1.0, 0.0, 0.0]] * 2)
-    before = cmd.pose[0, 3]
-    actions.action_to_ctrl(back, cmd, cfg, dt)
-    assert before - cmd.pose[0, 3] == pytest.approx(cfg.pose_untilt_rate * dt)
-    # the observation reads the commanded pose, as in glass_pose
-    obs = actions.command_observation(cmd, cfg)
-    assert obs.shape == (2, 6) and np.all(np.abs(obs) <= 1 + 1e-9)
-
-
-def test_a_held_rate_action_keeps_the_glass_still_in_the_env():
-    cfg = TaskConfig(action_mode="glass_rate", episode_seconds=1.0, randomise=False)
-    env = BatchEnv(1, seed=0, config=cfg, autoreset=False)
-    pos0, _ = env.glass_pose()
-    for _ in range(cfg.episode_steps):
-        env.step(np.zeros((1, 6)))
-    pos, _ = env.glass_pose()
-    assert np.linalg.norm(pos - pos0) < 0.01

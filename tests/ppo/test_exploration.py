@@ -1,7 +1,6 @@
 """Exploration noise: correlated (AR(1)) action noise and the annealed log-std cap."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -111,16 +110,3 @@ def test_an_annealed_child_explores_again_from_init_log_std():
     child = train_population(make_env, w, [0], cfg, init=parent.checkpoints, progress=False)
     log_std = np.asarray(child.checkpoints[0].params["actor"]["log_std"])
     assert np.all(log_std > -1.6) and np.all(log_std <= -1.5 + 1e-6)
-
-
-def test_a_fresh_policy_starts_at_the_configured_mean_action():
-    cfg = PPOConfig(init_action_mean=(0.0, 0.25, -0.5))
-    params = networks.init_params(jax.random.PRNGKey(0), 5, 3, cfg)
-    mean, _ = networks.actor(params, jnp.zeros((4, 5)), cfg.activation)
-    np.testing.assert_allclose(np.asarray(mean), [[0.0, 0.25, -0.5]] * 4, atol=1e-6)
-    with pytest.raises(ValueError, match="init_action_mean has 3 values"):
-        networks.init_params(jax.random.PRNGKey(0), 5, 6, cfg)
-    with pytest.raises(ValueError, match="init_action_mean"):
-        PPOConfig(init_action_mean=(2.0,))
-    # a list (from a TOML or JSON config) becomes the tuple
-    assert PPOConfig.from_dict({"init_action_mean": [0.1]}).init_action_mean == (0.1,)
