@@ -13,12 +13,16 @@ that maximises its mean credited accuracy, one rule for all episodes, as a polic
 
 Prints per pace: the best ``stop``, mean and spread of the credited accuracy and of the final
 fill, stream duration (first particle out to the target in the container) and effort; then,
-per weight pair, the return-optimal pace and its stream duration, and whether not pouring at
-all beats every pour (``none``). Required by the task (issue "Make the weights matter"): mean
+the fit ``credit ~ 1 - k / stream`` over the paces up to the knee (how much accuracy a longer
+stream buys, and so from which w_t a slower pour pays); then, per weight pair, the
+return-optimal pace and its stream duration, and whether not pouring at all beats every pour
+(``none``). Required by the task (issue "Make the weights matter"): mean
 credited accuracy <= 0.85 at the fastest pace and >= 0.93 at the slowest; the fill's spread
 grows with pace; for every w_e the optimal stream at w_t = 7 s lasts >= 1.5x that at w_t = 1 s.
 
-    python benchmarks/reward_optimum.py [--episodes 20] [--seed 0]
+    python benchmarks/reward_optimum.py [--episodes 20] [--seed 0] [--save raw.npz]
+        [--w-t 1,4,7,30,100] [--w-e 0,0.5,1] [--stops 0.5,0.6]
+    python benchmarks/reward_optimum.py --load raw.npz --w-t 1,10,100   # re-analyse
 """
 
 from __future__ import annotations
@@ -36,19 +40,24 @@ from evorew.pour.episode import CONTAINER, GLASS, target_count
 from evorew.reward import RewardWeights, credited_fraction, reward
 
 OMEGAS = (0.2, 0.35, 0.6, 0.8, 1.0, 1.2, 1.4, 1.7, 2.0, 2.5)
-STOPS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8)
+#: Turn-back rules tried per pace. A grid of 0.1 capped the slow pours' best credit at 0.95
+#: (the display stopped at 0.8 or at 0.9 x, nothing between), which hid how much slowing down
+#: buys; 0.05 resolves it.
+STOPS = tuple(round(0.1 + 0.05 * i, 2) for i in range(18))
 PRE_TILT = 1.0
 REST_TILT = 0.3
 W_T = (1.0, 2.5, 4.0, 5.5, 7.0)
 W_E = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
-def run(config: TaskConfig, episodes: int, seed: int, threads: int = 1) -> dict[str, np.ndarray]:
+def run(
+    config: TaskConfig, episodes: int, seed: int, threads: int = 1, stops=STOPS
+) -> dict[str, np.ndarray]:
     """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch.
 
     Returns arrays over the batch: ``omega``, ``stop`` [N]; ``terms`` [T, N, 3]; ``fill``
     (final scale fraction), ``stream`` (s), ``effort`` [N]."""
-    grid = [(w, s) for w in OMEGAS for s in STOPS]
+    grid = [(w, s) for w in OMEGAS for s in stops]
     n = len(grid) * episodes
     omega = np.repeat([g[0] for g in grid], episodes)
     stop = np.repeat([g[1] for g in grid], episodes)
@@ -110,24 +119,38 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--save", default=None, help="write the raw results to this .npz")
+    ap.add_argument(
+        "--load", default=None, help="analyse the raw results a --save wrote (same --task)"
+    )
+    ap.add_argument("--w-t", default=None, help="comma-separated w_t (default: the grid's 5)")
+    ap.add_argument("--w-e", default=None, help="comma-separated w_e (default: the grid's 5)")
+    ap.add_argument(
+        "--stops", default=None, help="comma-separated turn-back rules (default: 0.10-0.95)"
+    )
     args = ap.parse_args()
     config = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     print(f"task {config}")
     t0 = time.perf_counter()
-    r = run(config, args.episodes, args.seed, args.threads)
-    if args.save:
-        np.savez_compressed(args.save, **r)
-    print(
-        f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace and "
-        f"rule) in {time.perf_counter() - t0:.0f} s\n"
-    )
+    if args.load:
+        r = dict(np.load(args.load))
+        stops = tuple(float(v) for v in np.unique(r["stop"]))
+        print(f"{len(r['omega'])} scripted pours loaded from {args.load}\n")
+    else:
+        stops = tuple(float(v) for v in args.stops.split(",")) if args.stops else STOPS
+        r = run(config, args.episodes, args.seed, args.threads, stops)
+        if args.save:
+            np.savez_compressed(args.save, **r)
+        print(
+            f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace "
+            f"and rule) in {time.perf_counter() - t0:.0f} s\n"
+        )
     credit = credited_fraction(r["fill"], config.overfill_penalty)
     t = (np.arange(config.episode_steps) + 1) * config.control_dt
     print("omega rad/s | best stop | credited mean | fill mean +- sd | stream s | effort E")
     best = {}
     for w in OMEGAS:
-        stops = {s: credit[(r["omega"] == w) & (r["stop"] == s)].mean() for s in STOPS}
-        s = max(stops, key=stops.get)
+        by_stop = {s: credit[(r["omega"] == w) & (r["stop"] == s)].mean() for s in stops}
+        s = max(by_stop, key=by_stop.get)
         k = (r["omega"] == w) & (r["stop"] == s)
         best[w] = s
         print(
@@ -135,12 +158,15 @@ def main() -> None:
             f"{r['fill'][k].mean():5.2f} +- {r['fill'][k].std():4.2f} | "
             f"{np.nanmedian(r['stream'][k]):8.2f} | {r['effort'][k].mean():8.2f}"
         )
+    _print_slope(r, credit, best)
+    w_ts = tuple(float(v) for v in args.w_t.split(",")) if args.w_t else W_T
+    w_es = tuple(float(v) for v in args.w_e.split(",")) if args.w_e else W_E
     still = _hold_effort(config)
     print("\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s)")
-    print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in W_T))
-    for we in W_E:
+    print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in w_ts))
+    for we in w_es:
         cells = []
-        for wt in W_T:
+        for wt in w_ts:
             wts = RewardWeights(w_t=wt, w_e=we)
             ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
             means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in OMEGAS}
@@ -151,6 +177,28 @@ def main() -> None:
             else:
                 cells.append(f"{w_best:5.2f} ({np.nanmedian(r['stream'][k]):4.2f})")
         print(f"{we:9.2f} | " + " | ".join(f"{c:>13}" for c in cells))
+
+
+def _print_slope(r: dict, credit: np.ndarray, best: dict) -> None:
+    """How much accuracy a longer stream buys: the fit ``credit = 1 - k / stream`` over the
+    paces up to the knee (the last pace whose credit is within 0.05 of the slowest's), and
+    the w_t that fit makes the knee's pace optimal for (``w_t = T^2 / k`` at the knee's
+    stream T: the issue's theory, ``T* ~ sqrt(k w_t)``)."""
+    rows = []
+    for w, s in best.items():
+        k = (r["omega"] == w) & (r["stop"] == s)
+        rows.append((w, np.nanmedian(r["stream"][k]), credit[k].mean()))
+    top = rows[0][2]
+    knee = [row for row in rows if row[2] >= top - 0.05]
+    stream = np.array([row[1] for row in knee])
+    loss = 1.0 - np.array([row[2] for row in knee])
+    k_fit = float(np.sum(loss / stream) / np.sum(1.0 / stream**2))  # least squares, through 0
+    t_knee = float(stream[-1])
+    print(
+        f"\naccuracy bought by a longer stream, paces {knee[0][0]:.2f}-{knee[-1][0]:.2f} rad/s: "
+        f"credit ~ 1 - k / stream with k = {k_fit:.3f} s; the knee's {t_knee:.2f} s stream is "
+        f"return-optimal up to w_t ~ T^2 / k = {t_knee**2 / max(k_fit, 1e-9):.1f} s"
+    )
 
 
 def _hold_effort(config: TaskConfig) -> float:
