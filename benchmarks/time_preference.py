@@ -74,7 +74,7 @@ def main() -> None:
     cfg = from_dict(PPOConfig, apply_overrides(to_dict(cfg), args.set))
     base = RewardWeights()
     seeds = [int(v) for v in args.seeds.split(",")]
-    pairs = [(float(w), base.w_e) for w in args.w_t.split(",")]
+    pairs = [(float(w), base.w_e) for w in args.w_t.split(",") if w]
     pairs += [(base.w_t, float(w)) for w in args.w_e.split(",") if w]
     pairs = list(dict.fromkeys(pairs))
     members = [(wt, we, s) for wt, we in pairs for s in seeds]
@@ -116,15 +116,17 @@ def main() -> None:
             f"{r['park_x']:+.3f}, {r['park_z']:+.3f}"
         )
     w_ts = sorted({wt for wt, _ in pairs if _ == base.w_e})
-    lo, hi = w_ts[0], w_ts[-1]
-    stream = {w: np.nanmedian([out[(w, base.w_e, s)]["stream"] for s in seeds]) for w in w_ts}
-    print(f"\nmedian stream, w_t = {hi} over w_t = {lo}: {stream[hi] / stream[lo]:.2f} x (>= 1.5)")
-    for s in seeds:
-        ttt = [out[(w, base.w_e, s)]["ttt"] for w in w_ts]
-        print(
-            f"seed {s}: time to target by w_t {w_ts}: {np.round(ttt, 2)} "
-            f"ordered: {bool(np.all(np.diff(ttt) > 0))}"
-        )
+    if len(w_ts) >= 2:
+        lo, hi = w_ts[0], w_ts[-1]
+        stream = {w: np.nanmedian([out[(w, base.w_e, s)]["stream"] for s in seeds]) for w in w_ts}
+        ratio = stream[hi] / stream[lo]
+        print(f"\nmedian stream, w_t = {hi} over w_t = {lo}: {ratio:.2f} x (>= 1.5)")
+        for s in seeds:
+            ttt = [out[(w, base.w_e, s)]["ttt"] for w in w_ts]
+            print(
+                f"seed {s}: time to target by w_t {w_ts}: {np.round(ttt, 2)} "
+                f"ordered: {bool(np.all(np.diff(ttt) > 0))}"
+            )
     print(f"rubric >= 8/10: {all(r['achieved'] >= 8 for r in out.values())}")
     w_es = sorted({we for wt, we in pairs if wt == base.w_t})
     if len(w_es) >= 2:
