@@ -3,6 +3,7 @@
 evorew demo                 the main job on a small embedded default (grid, labels, report)
 evorew pour                 run scripted reference behaviours and print what was measured
 evorew grid | explore       reward-mutation search (the paper's grid, open-ended evolution)
+evorew atlas                one policy conditioned on the weights, mapped over the weight box
 evorew resume | status RUN  continue an interrupted run, show its progress
 evorew repair RUN           rebuild a damaged candidates table from the candidate folders
 evorew label RUN            label a run's policies automatically
@@ -100,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     _demo_parser(sub)
     _pour_parser(sub)
+    from evorew.atlas import cli as atlas_cli
     from evorew.behaviour import cli as behaviour_cli
     from evorew.record import cli as record_cli
     from evorew.search import cli as search_cli
@@ -109,6 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     behaviour_cli.add_parser(sub)
     record_cli.add_parser(sub)
     skills_cli.add_parser(sub)
+    atlas_cli.add_parser(sub)
     return parser
 
 

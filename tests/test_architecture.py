@@ -41,6 +41,7 @@ RANKS = {
     "evorew.skills": 5,
     "evorew.pipeline": 6,
     "evorew.demo": 7,
+    "evorew.atlas": 7,
     "evorew.cli": 8,
 }
 CLI = "cli"

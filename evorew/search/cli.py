@@ -203,6 +203,10 @@ def cmd_resume(args: argparse.Namespace) -> int:
 
     try:
         store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
+        if store.meta["mode"] == "atlas":
+            from evorew.atlas.cli import cmd_resume_atlas
+
+            return cmd_resume_atlas(args)
         config = from_dict(SearchConfig, store.meta["config"])
         budget = None
         if args.overrides:

@@ -337,6 +337,11 @@ def resume(
     if table_problem(run_dir):
         print(repair(run_dir).text(), file=sys.stderr)
     store = RunStore.open(Path(run_dir))
+    if store.meta["mode"] not in ("grid", "explore"):
+        raise ValueError(
+            f"{run_dir} is an {store.meta['mode']} run: `evorew resume {run_dir}` continues it"
+            " (evorew.atlas.run.resume_atlas)"
+        )
     with store.driving():
         config = from_dict(SearchConfig, store.meta["config"])
         if budget is not None:

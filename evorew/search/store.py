@@ -48,6 +48,8 @@ from evorew.search.table import STATUSES, empty_table, make_rows, typed
 from evorew.versions import library_versions, source_commit
 
 FORMAT_VERSION = 1
+#: The kinds of run: the paper's grid, open-ended exploration, the skill atlas (evorew.atlas).
+MODES = ("grid", "explore", "atlas")
 #: A candidate's own row inside its folder.
 ROW_FILE = "candidate.json"
 #: The run's episode labels and its speed rule (written by :meth:`RunStore.write_labels`).
@@ -102,7 +104,7 @@ class RunStore:
         extra: Mapping[str, Any] | None = None,
     ) -> RunStore:
         """A new run at ``path`` (must not hold a run yet). ``config``: a config dataclass or
-        its plain dict (saved in run.json); ``mode``: ``grid`` or ``explore``."""
+        its plain dict (saved in run.json); ``mode``: one of :data:`MODES`."""
         if dataclasses.is_dataclass(config) and not isinstance(config, type):
             from evorew.config import to_dict
 
@@ -113,8 +115,8 @@ class RunStore:
                 f"{path} already holds a run; use `evorew resume {path}` or "
                 "choose another directory"
             )
-        if mode not in ("grid", "explore"):
-            raise StoreError(f"mode must be 'grid' or 'explore', got {mode!r}")
+        if mode not in MODES:
+            raise StoreError(f"mode must be one of {MODES}, got {mode!r}")
         meta = {
             "format_version": FORMAT_VERSION,
             "mode": mode,

@@ -1,0 +1,58 @@
+"""Label boundaries on the atlas's lattice: where neighbouring lattice points differ.
+
+Two lattice points are neighbours when their indices differ by one along one axis (w_t or w_e).
+Each neighbouring pair with two different labels gives one boundary point, half way between
+their weights; ``evorew explore --from-atlas RUN`` starts the open-ended search there.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pandas as pd
+
+
+@dataclasses.dataclass(frozen=True)
+class Boundary:
+    """A boundary between two neighbouring lattice points (``a`` and ``b``: their ids and
+    labels), at the midpoint ``(w_t, w_e)`` of their weights."""
+
+    w_t: float
+    w_e: float
+    a: str
+    b: str
+    label_a: str
+    label_b: str
+
+
+def lattice_rows(candidates: pd.DataFrame) -> pd.DataFrame:
+    """The lattice points of an atlas run's table (source atlas, lattice indices >= 0)."""
+    t = candidates
+    if "source" in t:
+        t = t[t["source"] == "atlas"]
+    return t[(t["grid_i"] >= 0) & (t["grid_j"] >= 0)]
+
+
+def find_boundaries(candidates: pd.DataFrame) -> list[Boundary]:
+    """Every boundary of the labelled lattice points of ``candidates`` (done, with a label), in
+    lattice order (w_t index, then w_e index; the w_e neighbour before the w_t one)."""
+    t = lattice_rows(candidates)
+    t = t[(t["status"] == "done") & (t["label"].astype(str) != "")]
+    at = {(int(r.grid_i), int(r.grid_j)): r for r in t.itertuples()}
+    out = []
+    for (i, j), r in sorted(at.items()):
+        for nb in ((i, j + 1), (i + 1, j)):
+            q = at.get(nb)
+            if q is None or q.label == r.label:
+                continue
+            out.append(
+                Boundary(
+                    (float(r.w_t) + float(q.w_t)) / 2,
+                    (float(r.w_e) + float(q.w_e)) / 2,
+                    str(r.candidate),
+                    str(q.candidate),
+                    str(r.label),
+                    str(q.label),
+                )
+            )
+    return out

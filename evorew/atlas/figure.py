@@ -1,0 +1,125 @@
+"""The filled weight -> skill map of an atlas run, in the report's figure style.
+
+Effort weight (x) against time weight (y) like :func:`evorew.record.figures
+.weight_skill_map_figure`; every lattice point fills its cell (half way to its neighbours)
+with the colour of its label: the class's colour (original task blue, other task green, no
+policy red), one shade per label within a class. The grid's points are overlaid as circles,
+filled with their own label's colour when a grid run's labels are given.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from matplotlib import colormaps
+from matplotlib.colors import ListedColormap
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+
+from evorew.atlas.boundaries import lattice_rows
+from evorew.record.figures import CLASS_NAMES
+
+#: A colour map per class for its labels' shades (the classes' colours of the report).
+_CLASS_MAPS = {"original": "Blues", "other": "Greens", "none": "Reds"}
+
+
+def label_colours(labels: pd.DataFrame) -> dict[str, tuple]:
+    """{label: RGBA}: per class, its labels (sorted) spread over the class's colour map."""
+    out: dict[str, tuple] = {}
+    pairs = labels[["label", "label_class"]].drop_duplicates()
+    for klass, group in pairs.groupby("label_class"):
+        cmap = colormaps[_CLASS_MAPS.get(str(klass), "Greys")]
+        names = sorted(set(group["label"].astype(str)))
+        for k, name in enumerate(names):
+            out[name] = cmap(0.75 - 0.45 * k / max(1, len(names) - 1) if len(names) > 1 else 0.6)
+    return out
+
+
+def _edges(v: np.ndarray) -> np.ndarray:
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def atlas_map_figure(
+    candidates: pd.DataFrame,
+    grid_points: list[tuple[float, float]] | None = None,
+    grid: pd.DataFrame | None = None,
+    title: str = "atlas: reward weights -> skills",
+) -> Figure:
+    """The filled map of the labelled lattice rows of ``candidates`` (an atlas run's table).
+
+    ``grid_points``: (w_t, w_e) of the grid's points, drawn as open circles; ``grid``: a grid
+    run's table (w_t, w_e, label, label_class), whose points are drawn filled with their labels'
+    colours (its labels join the legend)."""
+    t = lattice_rows(candidates)
+    t = t[t["label"].astype(str) != ""]
+    if not len(t):
+        raise ValueError("no labelled lattice point: label the atlas run first (evorew label)")
+    both = pd.concat(
+        [t[["label", "label_class"]]]
+        + ([grid[["label", "label_class"]]] if grid is not None else [])
+    )
+    colours = label_colours(both.astype(str))
+    names = sorted(
+        colours,
+        key=lambda n: (
+            list(CLASS_NAMES).index(_klass(both, n)) if _klass(both, n) in CLASS_NAMES else 9,
+            n,
+        ),
+    )
+    index = {n: k for k, n in enumerate(names)}
+    ni, nj = int(t["grid_i"].max()) + 1, int(t["grid_j"].max()) + 1
+    cells = np.full((ni, nj), np.nan)
+    wt, we = np.full(ni, np.nan), np.full(nj, np.nan)
+    for r in t.itertuples():
+        cells[int(r.grid_i), int(r.grid_j)] = index[str(r.label)]
+        wt[int(r.grid_i)], we[int(r.grid_j)] = float(r.w_t), float(r.w_e)
+    fig = Figure(figsize=(6.4, 5.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    cmap = ListedColormap([colours[n] for n in names])
+    ax.pcolormesh(
+        _edges(we),
+        _edges(wt),
+        np.ma.masked_invalid(cells),
+        cmap=cmap,
+        vmin=-0.5,
+        vmax=len(names) - 0.5,
+        edgecolors="face",
+        shading="flat",
+    )
+    if grid is not None:
+        g = grid[grid["label"].astype(str) != ""]
+        ax.scatter(
+            g["w_e"],
+            g["w_t"],
+            s=70,
+            c=[colours[str(x)] for x in g["label"]],
+            edgecolor="k",
+            lw=1.2,
+            zorder=3,
+            label="grid policy",
+        )
+    elif grid_points:
+        ax.scatter(
+            [p[1] for p in grid_points],
+            [p[0] for p in grid_points],
+            s=50,
+            facecolor="none",
+            edgecolor="k",
+            lw=1.2,
+            zorder=3,
+            label="grid point",
+        )
+    ax.set_xlabel("effort weight $w_e$")
+    ax.set_ylabel("time weight $w_t$ [s]")
+    ax.set_title(title)
+    handles = [Patch(color=colours[n], label=n) for n in names]
+    handles += ax.get_legend_handles_labels()[0]
+    ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=3)
+    return fig
+
+
+def _klass(labels: pd.DataFrame, name: str) -> str:
+    return str(labels.loc[labels["label"].astype(str) == name, "label_class"].iloc[0])
