@@ -8,6 +8,7 @@ their weights; ``evorew explore --from-atlas RUN`` starts the open-ended search 
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import pandas as pd
 
@@ -56,3 +57,26 @@ def find_boundaries(candidates: pd.DataFrame) -> list[Boundary]:
                 )
             )
     return out
+
+
+def start_weights(run: str | os.PathLike) -> tuple[tuple[float, float], ...]:
+    """(w_t, w_e) of every boundary of the labelled atlas run at ``run`` (for
+    ``SearchConfig.start_weights``); a clear error when it is no atlas run, is not labelled, or
+    shows one label everywhere."""
+    from evorew.search.store import RunStore
+
+    store = RunStore.open(run)
+    if store.meta.get("mode") != "atlas":
+        raise ValueError(
+            f"{run} is a {store.meta.get('mode')!r} run; --from-atlas needs an atlas run"
+        )
+    t = lattice_rows(store.candidates())
+    if not (t["label"].astype(str) != "").any():
+        raise ValueError(f"the atlas run {run} is not labelled yet: `evorew label {run}` first")
+    found = find_boundaries(store.candidates())
+    if not found:
+        raise ValueError(
+            f"the atlas run {run} shows one label on its whole lattice: no boundary to start "
+            "the search at (explore without --from-atlas)"
+        )
+    return tuple((b.w_t, b.w_e) for b in found)

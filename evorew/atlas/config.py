@@ -30,8 +30,9 @@ class AtlasSettings:
     """Per-episode weights: ``gaussian`` (the paper's mutation of the baseline, sigma_t and
     sigma_e, with the bound rule) or ``box`` (uniform over the grid's box)."""
     lattice: int = 11
-    """Lattice points per weight axis over the grid's box (>= 2; 11 gives 11 x 11 points,
-    every grid point among them for the default 5 z-scores)."""
+    """Lattice points per weight axis over the grid's box (>= 2; 11 gives 11 x 11 points, a
+    step of 0.4 sigma for the default z-scores, so the grid's z = +-1 fall between lattice
+    points; 9 would hold all 25, and ``benchmarks/atlas_vs_grid.py`` adds those 25 exactly)."""
     return_scale: str = "bins"
     """``bins``: divide each episode's reward by the spread (std) of recent returns in its
     weight bin; ``none``: raw rewards (the learner's own scaler only)."""

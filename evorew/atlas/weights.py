@@ -29,10 +29,11 @@ class Box:
     e_hi: float
 
     def normalise(self, w_t, w_e) -> np.ndarray:
-        """[..., 2] normalised (u_t, u_e) of weights ``w_t``, ``w_e`` (arrays of one shape)."""
-        return np.stack(
-            [_unit(w_t, self.t_lo, self.t_hi), _unit(w_e, self.e_lo, self.e_hi)], axis=-1
-        ).astype(np.float32)
+        """[..., 2] normalised (u_t, u_e) of weights ``w_t``, ``w_e`` (broadcast together)."""
+        t, e = np.broadcast_arrays(
+            _unit(w_t, self.t_lo, self.t_hi), _unit(w_e, self.e_lo, self.e_hi)
+        )
+        return np.stack([t, e], axis=-1).astype(np.float32)
 
     def to_dict(self) -> dict[str, float]:
         return dataclasses.asdict(self)

@@ -315,6 +315,9 @@ def _figures_section(
         fig = figures.weight_skill_map_figure(cands)
         png = figures.save_figure(fig, fig_dir / WEIGHT_MAP, dpi=DPI)[0]
         md += ["### Weight -> skill map", "", _image_md(png, "weight map"), ""]
+    atlas_map = run.path / "atlas" / "atlas_map.png"  # drawn by evorew.atlas.finish
+    if atlas_map.is_file():
+        md += ["### Atlas: filled weight -> skill map", "", _image_md(atlas_map, "atlas"), ""]
     for label, cid, rec in _skill_examples(run, max_skills):
         board = storyboard(rec) if storyboard is not None else None
         fig = figures.skill_figure(rec, f"{label} ({cid}, episode 0)", board)

@@ -88,6 +88,13 @@ def add_parser(subparsers: Any) -> None:
         p.add_argument(
             "--out", metavar="RUN", help=f"new run directory (default runs/{mode}-<UTC time>)"
         )
+        if mode == "explore":
+            p.add_argument(
+                "--from-atlas",
+                metavar="ATLAS_RUN",
+                help="start generation 0 at the label boundaries of a labelled atlas run "
+                "(evorew atlas): where neighbouring lattice points differ",
+            )
         p.set_defaults(func=cmd_run, mode=mode)
     p = subparsers.add_parser(
         "resume",
@@ -179,7 +186,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         config = _with_executor(load_config(SearchConfig, args.config, args.overrides), args)
-    except ConfigError as e:
+        if getattr(args, "from_atlas", None):
+            from evorew.atlas.boundaries import start_weights
+
+            starts = start_weights(args.from_atlas)
+            config = from_dict(SearchConfig, {**to_dict(config), "start_weights": starts})
+            print(
+                f"starting at {len(starts)} label boundaries of {args.from_atlas}", file=sys.stderr
+            )
+    except (ConfigError, StoreError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     out = args.out or f"runs/{args.mode}-{_dt.datetime.now(_dt.UTC):%Y%m%d-%H%M%S}"

@@ -122,6 +122,11 @@ class SearchConfig:
     name is there; :func:`evorew.resources.resolve`) that every candidate without a parent
     starts from and fine-tunes for the full ``ppo.total_env_steps``: reward mutation around a
     learnt pour instead of from scratch. Empty trains from scratch (the paper's setup)."""
+    start_weights: tuple[tuple[float, float], ...] = ()
+    """Explore: (w_t, w_e) pairs that generation 0 starts from after the baseline: its
+    candidates 1, 2, ... take them in turn, exactly, and once they are used up, Gaussian
+    mutations of them in turn. Empty: generation 0 mutates the baseline. ``evorew explore
+    --from-atlas RUN`` fills it with the atlas's label boundaries."""
     backend: str = "ppo"
     """Trainer/evaluator: ``ppo`` (the real JAX PPO on the MuJoCo task) or ``fake`` (tests)."""
     budget: BudgetConfig = BudgetConfig()
@@ -168,6 +173,15 @@ class SearchConfig:
             f"executor must be one of {EXECUTORS}, got {self.executor!r}",
         )
         need(self.backend in BACKENDS, f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        for pair in self.start_weights:
+            need(
+                len(pair) == 2 and pair[0] >= self.min_w_t and pair[1] >= 0,
+                f"start_weights needs (w_t, w_e) pairs with w_t >= min_w_t = {self.min_w_t} "
+                f"and w_e >= 0, got {pair!r}",
+            )
+        object.__setattr__(
+            self, "start_weights", tuple((float(t), float(e)) for t, e in self.start_weights)
+        )
         object.__setattr__(self, "grid_z", tuple(float(z) for z in self.grid_z))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
 

@@ -6,7 +6,8 @@ generation g is planned from the finished candidates of generations < g with the
 ``default_rng([seed, g])`` and training seeds ``SeedSequence([seed, g, c])``.
 
 Explore generation 0 is the baseline plus ``population - 1`` random mutations of it, trained
-from scratch. In generation g >= 1 each child mutates a parent chosen by ``config.selection``
+from scratch (with ``config.start_weights``: the baseline, those weights, then mutations of
+them). In generation g >= 1 each child mutates a parent chosen by ``config.selection``
 and, with probability ``inherit_prob``, fine-tunes the parent's checkpoint (``init`` column =
 parent id) for ``finetune_fraction`` of the training budget; otherwise it trains from scratch.
 Failed candidates are never parents; with no finished candidate at all, the baseline is.
@@ -140,8 +141,15 @@ def plan_generation(
             prow = done.iloc[int(picks[c])]
             parent = str(prow["candidate"])
             pw = RewardWeights.from_row(prow)
+        starts = config.start_weights
         if g == 0 and c == 0:
             w = base
+        elif g == 0 and starts:  # explore --from-atlas: the atlas's label boundaries
+            w_t, w_e = starts[(c - 1) % len(starts)]
+            w = RewardWeights(base.w_a, w_t, w_e)
+            if c - 1 >= len(starts):
+                w, adj = mutate(w, config.sigma_t, config.sigma_e, rng, where=cid, **kw)
+                adjustments += [a.to_dict() for a in adj]
         else:
             w, adj = mutate(pw, config.sigma_t, config.sigma_e, rng, where=cid, **kw)
             adjustments += [a.to_dict() for a in adj]
