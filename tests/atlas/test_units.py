@@ -25,7 +25,7 @@ from evorew.reward import RewardWeights, reward
 from evorew.search.config import SearchConfig
 from evorew.search.mutation import mutate
 from evorew.search.plan import plan_generation
-from evorew.search.table import empty_table
+from evorew.search.table import empty_table, make_rows
 
 BOX = Box(10.0, 1.0, 7.0, 0.0, 1.0)
 
@@ -169,7 +169,7 @@ def test_folding_gives_the_atlas_at_those_weights_over_the_tasks_observations(tm
 def _labelled(labels: list[list[str]]) -> pd.DataFrame:
     pts = lattice(BOX, len(labels))
     rows = _rows(pts, RewardWeights(), 0)
-    t = pd.concat([empty_table(), pd.DataFrame(rows)], ignore_index=True)
+    t = make_rows(rows)
     t["status"], t["source"] = "done", "atlas"
     t["label"] = [labels[r["grid_i"]][r["grid_j"]] for r in rows]
     t["label_class"] = ["none" if x == "no policy" else "original" for x in t["label"]]
@@ -243,3 +243,44 @@ def test_the_settings_load_from_a_grid_profile_with_an_atlas_section(tmp_path):
     assert cfg.atlas == AtlasSettings(lattice=5, sampling="box")
     assert cfg.search.grid_z == (-1.0, 1.0) and cfg.search.ppo.total_env_steps == 8192
     assert grid_box(cfg.search) == Box(10.0, 2.5, 5.5, 0.25, 0.75)
+
+
+def _atlas_run(path, labels: list[list[str]]):
+    """An atlas run directory whose lattice is labelled ``labels`` (no training: only the
+    table, as ``evorew explore --from-atlas`` reads it)."""
+    from evorew.atlas.run import _add_rows
+    from evorew.search.store import RunStore
+
+    store = RunStore.create(path, to_dict(SearchConfig()), "atlas", extra={"atlas": {}})
+    t = _labelled(labels)
+    _add_rows(store, t.drop(columns=["source"]).to_dict("records"))
+    return store
+
+
+def test_explore_from_atlas_starts_at_its_boundaries(tmp_path, capsys):
+    from evorew.cli import main
+    from evorew.search.store import RunStore
+
+    _atlas_run(tmp_path / "atlas", [["a", "b"], ["a", "a"]])
+    out = tmp_path / "explore"
+    args = ["explore", "--from-atlas", str(tmp_path / "atlas"), "--out", str(out), "--no-finish"]
+    for o in (
+        "backend=fake",
+        "eval_episodes=2",
+        "fake.steps=24",
+        "population=4",
+        "budget.max_generations=1",
+    ):
+        args += ["--set", o]
+    assert main(args) == 0
+    t = RunStore.open(out).candidates()
+    w = [(r.w_t, r.w_e) for r in t.itertuples()]
+    assert w[:3] == [(4.0, 0.5), (1.0, 0.5), (4.0, 1.0)]  # baseline, then the two boundaries
+    assert RunStore.open(out).meta["config"]["start_weights"] == [[1.0, 0.5], [4.0, 1.0]]
+    _atlas_run(tmp_path / "flat", [["a", "a"], ["a", "a"]])
+    args[2], args[4] = str(tmp_path / "flat"), str(tmp_path / "explore2")
+    assert main(args) == 2
+    assert "one label on its whole lattice" in capsys.readouterr().err
+    args[2] = str(out)  # not an atlas run
+    assert main(args) == 2
+    assert "needs an atlas run" in capsys.readouterr().err
