@@ -104,9 +104,9 @@ def _add_fake(args: list[str]) -> list[str]:
         return [*args, *FAKE]
     if sub == "review":
         return [*args, "--dry-run"]
-    if sub == "play" or args[:2] == ["skills", "export"]:
+    if sub in ("play", "atlas") or args[:2] == ["skills", "export"]:
         # the fake backend's policies cannot run in the task: tests/skills exports and plays
-        # a tiny real PPO run; here the command's help must answer
+        # a tiny real PPO run (tests/atlas trains a tiny atlas); here the help must answer
         return [sub, "--help"]
     return args
 

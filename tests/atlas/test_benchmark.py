@@ -1,0 +1,91 @@
+"""``benchmarks/atlas_vs_grid.py`` at a tiny budget against a small labelled grid folder: it
+trains, evaluates the grid's points, compares and writes its findings, map and README."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from .test_atlas_run import TINY
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _bench():
+    spec = importlib.util.spec_from_file_location(
+        "atlas_vs_grid", ROOT / "benchmarks/atlas_vs_grid.py"
+    )
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _grid(path: Path) -> Path:
+    """A 2 x 2 grid result folder (grid_z = +-1: w_t 2.5, 5.5 and w_e 0.25, 0.75)."""
+    rows = [
+        {
+            "candidate": f"grid_t{i}_e{j}_s0",
+            "w_t": t,
+            "w_e": e,
+            "status": "done",
+            "label": "no policy",
+            "label_class": "none",
+            "time_to_target_mean": np.nan,
+            "train_env_steps": 4000,
+        }
+        for i, t in enumerate((2.5, 5.5))
+        for j, e in enumerate((0.25, 0.75))
+    ]
+    rows[0].update(label="base pour", label_class="original", time_to_target_mean=1.5)
+    path.mkdir()
+    pd.DataFrame(rows).to_csv(path / "candidates.csv", index=False)
+    (path / "README.md").write_text("- commit: `abc123`\n")
+    return path
+
+
+def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
+    bench = _bench()
+    grid, out = _grid(tmp_path / "grid"), tmp_path / "out"
+    args = [
+        "--grid",
+        str(grid),
+        "--config",
+        str(ROOT / "paper_repro/profiles/quick.toml"),
+        "--run",
+        str(tmp_path / "run"),
+        "--out",
+        str(out),
+    ]
+    for o in [*TINY, "grid_z=[-1.0, 1.0]"]:
+        args += ["--set", o]
+    assert bench.main(args) == 0
+    f = json.loads((out / "findings.json").read_text())
+    assert f["points"] == 4 and f["grid"]["env_steps"] == 16000 and f["grid"]["commit"] == "abc123"
+    assert f["atlas_env_steps"] == 3200 and f["env_step_fraction"] == pytest.approx(0.2)
+    per = f["per_point"]
+    assert [(p["w_t"], p["w_e"]) for p in per] == [
+        (2.5, 0.25),
+        (2.5, 0.75),
+        (5.5, 0.25),
+        (5.5, 0.75),
+    ]
+    want = np.mean([p["grid"] == p["atlas"] for p in per])
+    assert f["label_agreement"] == pytest.approx(want) and f["meets"]["env_step_fraction"]
+    assert len(f["disagreements"]) == sum(p["grid"] != p["atlas"] for p in per)
+    # the lattice is 3 x 3 over the box of grid_z = +-1: the grid's corners are on it, so the
+    # grid's points reuse them rather than being evaluated twice
+    from evorew.search.store import RunStore
+
+    t = RunStore.open(tmp_path / "run").candidates()
+    assert len(t) == 9 and {p["atlas_candidate"] for p in per} <= set(t["candidate"])
+    assert (out / "atlas_map.png").stat().st_size > 1000
+    readme = (out / "README.md").read_text()
+    assert "- command: `python benchmarks/atlas_vs_grid.py --grid" in readme
+    assert "wall time" in readme and "label agreement" in readme
+    assert bench.main(args) == 0  # given again: the run is resumed, not retrained
