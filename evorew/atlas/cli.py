@@ -4,7 +4,8 @@ evorew atlas --config FILE --out RUN [--set KEY=VALUE ...] [--no-finish]
 evorew atlas point RUN --w-t S --w-e E     the atlas at fixed weights as a row of the run
                                            (evaluated, labelled): export it with
                                            `evorew skills export RUN --candidate ID`
-``evorew resume RUN`` continues a killed atlas run (:func:`cmd_resume_atlas`).
+``evorew resume RUN`` continues a killed atlas run (evorew.search.cli dispatches it to
+:func:`evorew.atlas.run.resume_atlas`).
 """
 
 from __future__ import annotations
@@ -122,16 +123,3 @@ def _cmd_point(args: argparse.Namespace) -> int:
         f"`evorew skills export {run} --candidate {cid} --out SKILLS`"
     )
     return 0
-
-
-def cmd_resume_atlas(args: argparse.Namespace) -> int:
-    """``evorew resume RUN`` of an atlas run (only the run; no budget changes)."""
-    from evorew.atlas.run import resume_atlas
-
-    if getattr(args, "overrides", None):
-        return _error(ConfigError("an atlas run resumes as it was configured; drop --set"))
-    try:
-        resume_atlas(args.run)
-    except (ConfigError, StoreError, ValueError) as e:
-        return _error(e)
-    return _finish(args.run, args)

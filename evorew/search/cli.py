@@ -219,9 +219,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
     try:
         store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         if store.meta["mode"] == "atlas":
-            from evorew.atlas.cli import cmd_resume_atlas
-
-            return cmd_resume_atlas(args)
+            return _resume_atlas(args)
         config = from_dict(SearchConfig, store.meta["config"])
         budget = None
         if args.overrides:
@@ -240,6 +238,24 @@ def cmd_resume(args: argparse.Namespace) -> int:
         args.run,
         lambda live: resume(args.run, budget=budget, live=live, retry_failed=retry, **changes),
     )
+
+
+def _resume_atlas(args: argparse.Namespace) -> int:
+    """``evorew resume`` of an atlas run (:mod:`evorew.atlas`): as configured, no changes."""
+    from evorew.atlas.finish import finish_atlas
+    from evorew.atlas.run import resume_atlas
+
+    if args.overrides or args.retry_failed:
+        print("error: an atlas run resumes as it was configured; drop --set", file=sys.stderr)
+        return 2
+    try:
+        resume_atlas(args.run)
+    except (ConfigError, StoreError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    if not args.no_finish:
+        finish_atlas(args.run)
+    return 0
 
 
 def cmd_repair(args: argparse.Namespace) -> int:
