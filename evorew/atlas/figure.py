@@ -56,18 +56,12 @@ def atlas_map_figure(
     t = t[t["label"].astype(str) != ""]
     if not len(t):
         raise ValueError("no labelled lattice point: label the atlas run first (evorew label)")
-    both = pd.concat(
-        [t[["label", "label_class"]]]
-        + ([grid[["label", "label_class"]]] if grid is not None else [])
-    )
-    colours = label_colours(both.astype(str))
-    names = sorted(
-        colours,
-        key=lambda n: (
-            list(CLASS_NAMES).index(_klass(both, n)) if _klass(both, n) in CLASS_NAMES else 9,
-            n,
-        ),
-    )
+    parts = [t] + ([grid] if grid is not None else [])
+    both = pd.concat([x[["label", "label_class"]] for x in parts]).astype(str)
+    colours = label_colours(both)
+    klass = dict(zip(both["label"], both["label_class"], strict=True))
+    order = list(CLASS_NAMES)  # original, other, none; then anything else
+    names = sorted(colours, key=lambda n: (order.index(klass[n]) if klass[n] in order else 9, n))
     index = {n: k for k, n in enumerate(names)}
     ni, nj = int(t["grid_i"].max()) + 1, int(t["grid_j"].max()) + 1
     cells = np.full((ni, nj), np.nan)
@@ -119,7 +113,3 @@ def atlas_map_figure(
     handles += ax.get_legend_handles_labels()[0]
     ax.legend(handles=handles, fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncols=3)
     return fig
-
-
-def _klass(labels: pd.DataFrame, name: str) -> str:
-    return str(labels.loc[labels["label"].astype(str) == name, "label_class"].iloc[0])

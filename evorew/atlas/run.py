@@ -32,6 +32,7 @@ from evorew.atlas.fold import fold
 from evorew.atlas.train import train_atlas
 from evorew.atlas.weights import Box, LatticePoint, grid_box, lattice
 from evorew.config import to_dict
+from evorew.io import atomic_write_bytes
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.reward import RewardWeights
 from evorew.search.executors import summarise_records
@@ -148,8 +149,6 @@ def _drive(store: RunStore, config: AtlasConfig) -> RunStore:
         t0 = time.perf_counter()
         store.update_meta(last_stop="training the atlas")
         ck, metrics = train_atlas(config, d / STATE, _make_env(config))
-        from evorew.io import atomic_write_bytes
-
         atomic_write_bytes(d / METRICS, frame_to_parquet_bytes(metrics))
         ck.save(d / CHECKPOINT)
         store.update_meta(
