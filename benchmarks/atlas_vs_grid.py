@@ -192,7 +192,12 @@ def main(argv: list[str] | None = None) -> int:
         "env_step_fraction": findings["env_step_fraction"] <= AIMS["env_step_fraction"] + 1e-9,
     }
     wall = time.perf_counter() - t0
-    findings["wall_s"] = wall
+    evaluated = RunStore.open(args.run).candidates()["eval_seconds"]
+    findings.update(
+        wall_s=wall,  # this invocation (a resumed run: only what was left)
+        atlas_train_s=float(meta.get("atlas_train_seconds", 0.0)),  # over all invocations
+        atlas_eval_s=float(evaluated.fillna(0).sum()),
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     text = json.dumps(findings, indent=1, default=float) + "\n"
     atomic_write_bytes(args.out / "findings.json", text.encode())
@@ -224,7 +229,9 @@ def readme(f: dict, argv: list[str] | None, wall: float) -> str:
         f"- command: `{cmd.strip()}`",
         f"- commit: `{source_commit()}` (the grid's: `{f['grid'].get('commit', '?')}`)",
         f"- machine: {os.cpu_count()} CPU cores, {platform.machine()}, {platform.system()}",
-        f"- wall time: {wall / 60:.1f} min (training, lattice, grid points, labels)",
+        f"- wall time: {wall / 60:.1f} min for this command; the atlas trained for "
+        f"{f['atlas_train_s'] / 60:.1f} min and evaluated its points in "
+        f"{f['atlas_eval_s'] / 60:.1f} min over all the commands that made it",
         "",
         "## Result",
         "",

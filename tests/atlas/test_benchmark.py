@@ -88,4 +88,7 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
     readme = (out / "README.md").read_text()
     assert "- command: `python benchmarks/atlas_vs_grid.py --grid" in readme
     assert "wall time" in readme and "label agreement" in readme
+    assert f["atlas_train_s"] > 0 and f["atlas_eval_s"] > 0
     assert bench.main(args) == 0  # given again: the run is resumed, not retrained
+    again = json.loads((out / "findings.json").read_text())
+    assert again["atlas_train_s"] == f["atlas_train_s"] and again["per_point"] == per
