@@ -11,7 +11,7 @@ first (a module may import its own part and the parts below it, never a part bes
 4. ``record``: reads the run store and the records (recordings, figures, report)
 5. ``skills``: the skill library, from runs and recordings
 6. ``pipeline``: what every run finishes with (label, record, report)
-7. ``demo``: the embedded default, end to end
+7. ``demo``: the embedded default, end to end; ``atlas``: the weight-conditioned skill atlas
 8. the command line: ``evorew.cli`` and every ``<part>.cli`` module
 
 Only ``evorew.cli`` imports a ``<part>.cli`` module, and no import circle exists.

@@ -5,7 +5,8 @@ its rollout collection); only the reward weights differ: instead of one ``[3]`` 
 member it hands the update the ``[T, E, 3]`` weights of every step's own episode (the reward
 formula broadcasts them, :func:`evorew.reward.reward`), scaled by the episode's return scale
 (:mod:`evorew.atlas.scale`). The atlas is one member (P = 1) with ``ppo.envs_per_member``
-simulations.
+simulations. It hands back its last policy whatever ``ppo.keep`` says: returns earned under
+different weights do not rank one policy against another.
 
 Resumable: training runs in segments of ``atlas.checkpoint_every`` updates. A segment starts
 from fresh episodes (its simulations and its weight draws seeded by (seed, segment)), and the

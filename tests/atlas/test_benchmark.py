@@ -66,8 +66,8 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
         args += ["--set", o]
     assert bench.main(args) == 0
     f = json.loads((out / "findings.json").read_text())
-    assert f["points"] == 4 and f["grid"]["env_steps"] == 16000 and f["grid"]["commit"] == "abc123"
-    assert f["atlas_env_steps"] == 3200 and f["env_step_fraction"] == pytest.approx(0.2)
+    assert f["points"] == 4 and f["grid"]["env_steps"] == 8000 and f["grid"]["commit"] == "abc123"
+    assert f["atlas_env_steps"] == 1600 and f["env_step_fraction"] == pytest.approx(0.2)
     per = f["per_point"]
     assert [(p["w_t"], p["w_e"]) for p in per] == [
         (2.5, 0.25),
