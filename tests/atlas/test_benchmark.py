@@ -37,7 +37,7 @@ def _grid(path: Path) -> Path:
             "label": "no policy",
             "label_class": "none",
             "time_to_target_mean": np.nan,
-            "train_env_steps": 4000,
+            "train_env_steps": 2000,
         }
         for i, t in enumerate((2.5, 5.5))
         for j, e in enumerate((0.25, 0.75))
