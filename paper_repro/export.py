@@ -14,7 +14,15 @@ Writes, from the run store only (nothing is re-simulated or edited):
 * ``findings.json`` and ``README.md``: what the result shows, measured from those tables (distinct
   labels, the class counts next to the paper's 16 / 4 / 5, the time to target against w_t with
   its Spearman rank correlation, fast vs slow pour times, which reward term dominates the
-  return), the exact command, the commit it ran on, the machine, the wall time.
+  return; seeds against weights and the findings next to the paper's,
+  :mod:`evorew.record.paper`; where the wall time went, :mod:`evorew.record.timing`), and for
+  every slice of the run (``RUN/paper_repro_slices.json``, written by ``run.py``; a run in
+  slices has several) the exact command, the commit it ran on, the machine, the wall time;
+* ``report.html``: the report as a page, with the gallery of every policy (its tiles' images
+  are ``figures/tile_<candidate>.png``).
+
+``--refresh EXPORT`` recomputes the findings, README, weight -> skill map and the report's
+findings sections of a committed export from its CSVs (labels kept as they are).
 
 ``tests/test_paper_repro.py`` checks that a committed export agrees with itself: the findings
 recomputed from the CSVs, the report's class counts from the labels.
@@ -25,8 +33,6 @@ from __future__ import annotations
 import argparse
 import base64
 import json
-import os
-import platform
 import shutil
 import sys
 from pathlib import Path
@@ -34,8 +40,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from evorew.record.report import PAPER_COUNTS
-from evorew.record.report import PAPER_TIME_TO_TARGET as PAPER_TIMES
+from evorew.record import paper, timing
+from evorew.record.paper import PAPER_COUNTS
+from evorew.record.paper import PAPER_TIME_TO_TARGET as PAPER_TIMES
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import slices  # noqa: E402  (paper_repro/slices.py, beside this script)
 
 CANDIDATE_COLUMNS = (
     "candidate",
@@ -56,12 +66,18 @@ CANDIDATE_COLUMNS = (
     "train_env_steps",
     "train_seconds",
     "eval_seconds",
+    *timing.SPLIT_COLUMNS,
 )
 
 
-def findings(cands: pd.DataFrame, metrics: dict[str, pd.DataFrame] | None = None) -> dict:
+def findings(
+    cands: pd.DataFrame,
+    metrics: dict[str, pd.DataFrame] | None = None,
+    episodes: pd.DataFrame | None = None,
+) -> dict:
     """What a labelled candidates table shows (see the module docstring); ``metrics`` (training
-    curves per candidate) adds the reward terms at the end of training."""
+    curves per candidate) adds the reward terms at the end of training, ``episodes`` (the
+    episode features, for their ``mean_effort``) the effort in the paper's findings."""
     done = cands[cands["status"] == "done"]
     klass = done["label_class"].fillna("none").astype(str)
     counts = {k: int((klass == k).sum()) for k in PAPER_COUNTS}
@@ -102,6 +118,13 @@ def findings(cands: pd.DataFrame, metrics: dict[str, pd.DataFrame] | None = None
             for w, r in by_wt.iterrows()
         },
     }
+    effort = None
+    if episodes is not None and "mean_effort" in episodes:
+        effort = paper.policy_effort(episodes).to_dict()
+    out["seeds_against_weights"] = paper.seeds_against_weights(cands)
+    out["paper_findings"] = paper.paper_findings(cands, effort)
+    if {"train_seconds", "eval_seconds"} <= set(cands.columns):
+        out["wall_time_s"] = timing.time_breakdown(cands)
     if metrics:
         out["reward_terms"] = reward_terms(metrics)
     return out
@@ -126,22 +149,27 @@ def reward_terms(metrics: dict[str, pd.DataFrame]) -> dict:
     }
 
 
-def machine() -> str:
-    mem = ""
-    try:
-        kb = int(Path("/proc/meminfo").read_text().split()[1])
-        mem = f", {kb / 2**20:.0f} GiB"
-    except (OSError, ValueError, IndexError):
-        pass
-    return f"{os.cpu_count()} CPU cores{mem}, {platform.machine()}, {platform.system()}"
+machine = slices.machine
 
 
-def export(run: Path, out: Path, command: str, wall_s: float | None) -> dict:
-    """Write the export of ``run`` to ``out`` (see the module docstring); returns findings."""
+def export(run: Path, out: Path, command: str | None, wall_s: float | None) -> dict:
+    """Write the export of ``run`` to ``out`` (see the module docstring); returns findings.
+    ``command`` and ``wall_s`` describe a run without recorded slices (one slice made of
+    them); a run with slices may give neither."""
     cands = pd.read_parquet(run / "candidates.parquet")
     if "label" not in cands:
         raise SystemExit(f"{run} is not labelled: run `evorew label {run}` first")
     meta = json.loads((run / "run.json").read_text())
+    recorded = slices.read(run)
+    if not recorded and not command:
+        raise SystemExit(
+            f"{run} has no {slices.FILE} (it was not made by paper_repro/run.py): give "
+            "--command (and --wall-s) to say how it was made"
+        )
+    metrics = {
+        p.parent.name: pd.read_parquet(p) for p in (run / "candidates").glob("*/metrics.parquet")
+    }
+    cands = cands.join(timing.split_training(cands, metrics), on="candidate")
     out.mkdir(parents=True, exist_ok=True)
     cols = [c for c in CANDIDATE_COLUMNS if c in cands]
     cands[cols].to_csv(out / "candidates.csv", index=False)
@@ -155,24 +183,43 @@ def export(run: Path, out: Path, command: str, wall_s: float | None) -> dict:
         # the run's report embeds its figures; the export links the copied files instead
         data = base64.b64encode(png.read_bytes()).decode()
         md = md.replace(f"(data:image/png;base64,{data})", f"(figures/{png.name})")
-    (out / "report.md").write_text(md)
-    metrics = {
-        p.parent.name: pd.read_parquet(p) for p in (run / "candidates").glob("*/metrics.parquet")
-    }
-    found = findings(cands[cols], metrics)
+    _write_report(out, md, run.name)
+    found = findings(cands[cols], metrics, episodes)
     versions = meta.get("versions", {})
+    if not recorded:
+        recorded = [
+            {
+                "command": command,
+                "commit": meta.get("commit") or "unknown",
+                "machine": machine(),
+                "started": meta.get("created"),
+                "ended": None,
+                "wall_s": wall_s,
+                "phases_s": {},
+                "stop": meta.get("last_stop", "?"),
+            }
+        ]
     found["provenance"] = {
-        "command": command,
+        "command": recorded[0]["command"] if command is None else command,
         "commit": meta.get("commit") or "unknown",
-        "machine": machine(),
-        "wall_s": wall_s,
+        "machine": recorded[-1]["machine"],
+        "wall_s": slices.total_wall_s(recorded) if wall_s is None else wall_s,
         "created": meta.get("created"),
+        "slices": recorded,
         "versions": versions,
         "task": meta.get("config", {}).get("task"),
     }
     (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
     (out / "README.md").write_text(readme(found, out.name))
     return found
+
+
+def _write_report(out: Path, md: str, title: str) -> None:
+    """``report.md`` and its page ``report.html`` (the gallery's tiles link ``figures/``)."""
+    from evorew.record.report import markdown_to_html
+
+    (out / "report.md").write_text(md)
+    (out / "report.html").write_text(markdown_to_html(md, title))
 
 
 def _episodes(run: Path) -> pd.DataFrame:
@@ -198,6 +245,7 @@ def readme(f: dict, name: str) -> str:
     c, pc = f["class_counts"], f["paper_counts"]
     n = max(1, sum(c.values()))
     wall = f"{p['wall_s'] / 60:.0f} min" if p.get("wall_s") else "not recorded"
+    n_slices = len(p.get("slices", []))
     speeds = f["pour_speeds"]
     lines = [
         f"# paper_repro result: the `{name}` profile",
@@ -207,9 +255,13 @@ def readme(f: dict, name: str) -> str:
         f"- command: `{p['command']}`",
         f"- commit: `{p['commit']}`",
         f"- machine: {p['machine']}",
-        f"- wall time: {wall}",
+        f"- wall time: {wall}" + (f" in {n_slices} slices" if n_slices > 1 else ""),
         f"- run created: {p['created']}",
         f"- versions: {', '.join(f'{k} {v}' for k, v in sorted(p['versions'].items()))}",
+        "",
+        "### Slices",
+        "",
+        *slices.markdown(p.get("slices", [])),
         "",
         "## What it shows",
         "",
@@ -241,14 +293,48 @@ def readme(f: dict, name: str) -> str:
             f"{_fmt(100 * r['effort_share_median'])} % (at most "
             f"{_fmt(100 * r['effort_share_max'])} %)."
         )
+    lines.append("")
+    if "seeds_against_weights" in f:
+        lines += paper.seeds_markdown(f["seeds_against_weights"])
+    if "paper_findings" in f:
+        lines += paper.findings_markdown(f["paper_findings"])
+    if "wall_time_s" in f:
+        lines += ["## Where the wall time went", ""] + wall_time_markdown(f)
     lines += [
         "",
         "Files: `candidates.csv` (one row per policy), `episodes.csv` (one row per evaluation "
-        "episode: features, the rubric's checks, its label), `report.md` and `figures/` (the "
-        "weight -> skill map and one panel per skill), `findings.json` (the numbers above).",
+        "episode: features, the rubric's checks, its label), `report.md`, `report.html` (with "
+        "the gallery: one tile per policy) and `figures/` (the weight -> skill map, one panel "
+        "per skill, one tile per policy), `findings.json` (the numbers above).",
         "",
     ]
     return "\n".join(lines)
+
+
+def wall_time_markdown(f: dict) -> list[str]:
+    """The phases of the run's wall time: training split into physics, policy inference,
+    learner and setup (where recorded), evaluation, and labelling, recordings and report
+    summed over the slices; what is left of the slices' wall time is "other"."""
+    from evorew.record.report import markdown_table
+
+    sl = f["provenance"].get("slices", [])
+    extra: dict[str, float] = {}
+    for s in sl:
+        for k, v in (s.get("phases_s") or {}).items():
+            if k != "search":
+                extra[k] = extra.get(k, 0.0) + float(v)
+    phases = dict(f["wall_time_s"])
+    total = slices.total_wall_s(sl)
+    if total is not None:
+        extra["other (store, planning, start-up)"] = max(
+            0.0, total - sum(phases.values()) - sum(extra.values())
+        )
+    rows = timing.breakdown_rows(phases, extra)
+    md = [markdown_table(rows.round(2)), ""]
+    if not phases.get("physics") and phases.get("training (not split)"):
+        md += ["Training is not split into physics / inference / learner: the run's training "
+               "curves predate the per-update split (`physics_s`, `learn_s`).", ""]  # fmt: skip
+    return md
 
 
 def panel_stem(label: str) -> str:
@@ -350,7 +436,7 @@ def relabel(out: Path) -> dict:
     cands.to_csv(out / "candidates.csv", index=False)
     episodes.to_csv(out / "episodes.csv", index=False)
     (out / "report.md").write_text(md)
-    found = {**saved, **findings(cands)}
+    found = {**saved, **findings(cands, episodes=episodes)}
     found["relabelled"] = {"commit": commit, "speed": model.speed.describe()}
     (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
     (out / "README.md").write_text(readme(found, out.name) + "\n" + note + "\n")

@@ -16,11 +16,17 @@ executes (``--executor``, ``--address``) may differ from the saved config. It en
 the comparison with the paper (class counts against 16 / 4 / 5 of 25, fast vs slow time to
 target against ~5.5 s / ~7.5 s, where the weight -> skill map is), which is also in
 ``OUT/report/report.md``.
+
+Every invocation is recorded as a slice in ``OUT/paper_repro_slices.json`` (command, commit,
+machine, wall time, phase times, how it stopped; :mod:`slices`), which ``export.py`` writes into
+the result's README. ``--estimate FROM`` projects the profile's wall time from a measured run
+(a run directory or an export folder) instead of running anything.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -28,6 +34,9 @@ import pandas as pd
 
 from evorew.config import ConfigError, apply_overrides, from_dict, load_config, to_dict
 from evorew.search.config import BudgetConfig, SearchConfig
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import slices  # noqa: E402  (paper_repro/slices.py, beside this script)
 
 PROFILES_DIR = Path(__file__).resolve().parent / "profiles"
 PROFILES = ("smoke", "quick", "paper")
@@ -107,6 +116,74 @@ def comparison(run_dir: Path) -> str:
     return paper_comparison(cands, str(fig) if fig.is_file() else None)
 
 
+def _measured(source: Path) -> pd.DataFrame:
+    """The candidates table of a measured run (``candidates.parquet``) or export
+    (``candidates.csv``)."""
+    for name, read in (("candidates.parquet", pd.read_parquet), ("candidates.csv", pd.read_csv)):
+        if (source / name).is_file():
+            return read(source / name)
+    raise ValueError(f"{source} holds neither candidates.parquet nor candidates.csv")
+
+
+def estimate(config: SearchConfig, source: Path) -> dict:
+    """The wall time ``config`` would take on the machine that made ``source``, projected
+    from its finished candidates: training seconds per member env step (the lockstep share,
+    ``train_seconds / train_env_steps``) and evaluation seconds per episode, times the
+    config's policies, env steps and episodes. Labelling, recordings and the report (seconds
+    to minutes) are not in it; the source's population should be the config's, since lockstep
+    members share the machine."""
+    from evorew.search.plan import plan_grid
+
+    cands = _measured(source)
+    done = cands[(cands["status"] == "done") & (cands["train_env_steps"] > 0)]
+    if not len(done):
+        raise ValueError(f"{source} has no finished candidate with env steps to measure")
+    train_per_step = float(done["train_seconds"].sum() / done["train_env_steps"].sum())
+    episodes = float(done["eval_seconds"].sum())
+    n_eval = len(done) * _episodes_per_policy(source, done)
+    eval_per_episode = episodes / n_eval
+    policies = len(plan_grid(config)[0])
+    train_s = policies * config.ppo.total_env_steps * train_per_step
+    eval_s = policies * config.eval_episodes * eval_per_episode
+    return {
+        "source": str(source),
+        "source_policies": int(len(done)),
+        "train_s_per_member_env_step": train_per_step,
+        "eval_s_per_episode": eval_per_episode,
+        "policies": policies,
+        "env_steps_per_policy": config.ppo.total_env_steps,
+        "eval_episodes": config.eval_episodes,
+        "train_s": train_s,
+        "eval_s": eval_s,
+        "total_s": train_s + eval_s,
+    }
+
+
+def _episodes_per_policy(source: Path, done: pd.DataFrame) -> float:
+    """Evaluation episodes per policy of a measured run or export."""
+    if (source / "episodes.csv").is_file():
+        eps = pd.read_csv(source / "episodes.csv", usecols=["candidate"])
+        return float(eps["candidate"].isin(done["candidate"]).sum() / len(done))
+    return float(
+        from_dict(
+            SearchConfig, json.loads((source / "run.json").read_text())["config"]
+        ).eval_episodes
+    )
+
+
+def estimate_text(e: dict) -> str:
+    """The projection of :func:`estimate`, in words."""
+    return (
+        f"projected from {e['source']} ({e['source_policies']} policies): "
+        f"{e['train_s_per_member_env_step'] * 1e6:.0f} s of training per million member env "
+        f"steps, {e['eval_s_per_episode']:.2f} s per evaluation episode\n"
+        f"{e['policies']} policies x {e['env_steps_per_policy']:,} env steps: training "
+        f"{e['train_s'] / 3600:.2f} h; x {e['eval_episodes']} episodes: evaluation "
+        f"{e['eval_s'] / 3600:.2f} h; total {e['total_s'] / 3600:.2f} h on that machine "
+        "(labels, recordings and the report not included)"
+    )
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="paper_repro/run.py",
@@ -118,7 +195,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help=f"one of {PROFILES} or a .toml path (default smoke; when resuming, checked "
         "against the run's saved config)",
     )
-    p.add_argument("--out", required=True, type=Path, help="run directory (resumed if started)")
+    p.add_argument("--out", type=Path, help="run directory (resumed if started)")
+    p.add_argument(
+        "--estimate",
+        type=Path,
+        metavar="FROM",
+        help="print the profile's projected wall time from the measured run FROM (a run "
+        "directory or an export folder with candidates.csv) and exit",
+    )
     p.add_argument(
         "--set",
         dest="overrides",
@@ -137,6 +221,17 @@ def main(argv: list[str] | None = None) -> int:
     from evorew.search.store import StoreError
 
     args = parse_args(argv)
+    if args.estimate is not None:
+        try:
+            config = build_config(args.profile or "paper", args.overrides)
+            print(estimate_text(estimate(config, args.estimate)))
+        except (ConfigError, OSError, ValueError) as e:
+            print(f"paper_repro/run.py: {e}", file=sys.stderr)
+            return 2
+        return 0
+    if args.out is None:
+        print("paper_repro/run.py: --out RUN is needed (or --estimate FROM)", file=sys.stderr)
+        return 2
     run_dir: Path = args.out
     started = (run_dir / "run.json").exists()
     try:
@@ -154,16 +249,25 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, StoreError) as e:
         print(f"paper_repro/run.py: {e}", file=sys.stderr)
         return 2
+    record = slices.Slice(
+        run_dir,
+        slices.command_line("paper_repro/run.py", list(sys.argv[1:] if argv is None else argv)),
+    )
     try:
         times = run_pipeline(
             run_dir, config, resume=started, storyboards=renderable(run_dir, config), **kwargs
         )
     except StoreError as e:
+        record.end(f"error: {e}")
         print(f"paper_repro/run.py: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        record.end("interrupted")
         print(f"interrupted; run the same command again to resume {run_dir}", file=sys.stderr)
         return 130
+    from evorew.search.store import RunStore
+
+    record.end(RunStore.open(run_dir).meta.get("last_stop", "complete"), times)
     print("\n" + ", ".join(f"{k} {v:.0f} s" for k, v in times.items()))
     print("\n## Comparison with the paper\n")
     print(comparison(run_dir))

@@ -72,7 +72,9 @@ class TrainResult:
         ``exp(-t / w_t)`` over the rollout's steps), episodes (finished in this update),
         poured_fraction / spilled_fraction (mean over finished episodes of the env's info at the
         done step, NaN if absent), reward_mean (per step), steps_per_s (population env steps per
-        second of this update, rollout + update), wall_s (since the start), diverged (env steps that
+        second of this update, rollout + update), wall_s (since the start), rollout_s / physics_s /
+        learn_s (this update's seconds collecting the rollout, of them stepping the env, and
+        updating the networks; shared by the population), diverged (env steps that
         reported ``info["diverged"]``), nonfinite (env steps whose obs/terms were NaN/inf; zeroed
         before learning), lr, the
         :data:`LOSS_KEYS`, and w_a, w_t, w_e.
@@ -120,7 +122,7 @@ def train_population(
     p, e, t_steps = len(seeds), config.envs_per_member, config.rollout_steps
     n = p * e
     sim_seeds = env_seeds(seeds, e)
-    env = make_env(n, sim_seeds)
+    env = _StepClock(make_env(n, sim_seeds))
     if env.num_envs != n:
         raise ValueError(f"make_env({n}, ...) built an env with {env.num_envs} envs; need P * E")
     d, a = int(env.obs_dim), int(env.act_dim)
@@ -134,8 +136,9 @@ def train_population(
     rows: list[dict] = []
     start = time.perf_counter()
     for u in range(config.num_updates):
-        t0 = time.perf_counter()
+        t0, physics0 = time.perf_counter(), env.seconds
         batch, obs, explore = collect_rollout(env, act, states, obs, explore, t_steps)
+        t1 = time.perf_counter()
         last = norm(states.obs_stats, obs.reshape(p, e, d))
         acted = states  # the policy that collected this rollout (arrays are immutable)
         states, m = update(states, batch.rollout(last), w_dev)
@@ -145,7 +148,11 @@ def train_population(
         now = time.perf_counter()
         episodes = tracker.process(m, batch.dones, batch.info)
         keeper.observe(u, acted, [ep["return"] for ep in episodes])
-        timing = {"steps_per_s": n * t_steps / (now - t0), "wall_s": now - start}
+        timing = {
+            "steps_per_s": n * t_steps / (now - t0),
+            "wall_s": now - start,
+            **{"rollout_s": t1 - t0, "physics_s": env.seconds - physics0, "learn_s": now - t1},
+        }
         lr = float(schedule(u * config.epochs * config.minibatches))
         new_rows = metric_rows(u, config, weights, episodes, m, batch, timing, lr)
         rows.extend(new_rows)
@@ -158,6 +165,23 @@ def train_population(
     wall = time.perf_counter() - start
     ckpts = [_checkpoint(i, keeper, states, config, weights, seeds, init, d, a) for i in range(p)]
     return TrainResult(ckpts, pd.DataFrame(rows), wall)
+
+
+class _StepClock:
+    """The env, with the seconds spent in its ``step`` (the physics) counted in ``seconds``."""
+
+    def __init__(self, env: VecEnv) -> None:
+        self.env, self.seconds = env, 0.0
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.env, name)
+
+    def step(self, actions: np.ndarray) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return self.env.step(actions)
+        finally:
+            self.seconds += time.perf_counter() - t0
 
 
 def act_keys(seeds: Sequence[int]) -> jax.Array:

@@ -90,44 +90,79 @@ def gaussian_sampling_figure(
     return fig
 
 
+def _ring_radius(values: np.ndarray, n: int) -> float:
+    """Radius, along one axis, of the ring of ``n`` markers sharing a grid point: a fifth of
+    the smallest grid spacing of ``values`` (one marker: 0, it sits on the point)."""
+    u = np.unique(np.round(values, 6))
+    step = float(np.min(np.diff(u))) if len(u) > 1 else max(abs(float(u[0])), 1.0) * 0.5
+    return 0.0 if n <= 1 else 0.2 * step
+
+
 def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
-    """Effort weight (x) vs time weight (y), one point per candidate coloured by
-    ``label_class`` and annotated with ``label`` (the skill name)."""
+    """Effort weight (x) vs time weight (y), one marker per candidate coloured by
+    ``label_class``. A grid point with one candidate shows it at the point, annotated with its
+    ``label`` (the skill name); one with several (its seeds) shows each as a small marker on a
+    ring around the point, in seed order clockwise from the top, and is annotated with the
+    majority label and its votes ("base pour 2/3", see :mod:`evorew.record.paper`)."""
+    from evorew.record.paper import _majority
+
     for col in ("w_e", "w_t"):
         if col not in candidates.columns:
             raise ValueError(f"candidates need a {col!r} column; got {list(candidates.columns)}")
-    df = candidates
-    klass = df["label_class"].astype(str) if "label_class" in df else pd.Series(["none"] * len(df))
-    labels = df["label"].astype(str) if "label" in df else df.get("candidate", pd.Series())
-    fig = _new_figure(6.0, 4.6)
+    df = candidates.reset_index(drop=True)
+    klass = (
+        df["label_class"].fillna("").astype(str)
+        if "label_class" in df
+        else pd.Series(["none"] * len(df))
+    )
+    labels = df["label"].fillna("").astype(str) if "label" in df else df.get("candidate")
+    labels = labels if labels is not None else pd.Series([""] * len(df))
+    we, wt = df["w_e"].to_numpy(float), df["w_t"].to_numpy(float)
+    x, y = we.copy(), wt.copy()
+    key = pd.Series(list(zip(np.round(wt, 6), np.round(we, 6), strict=True)))
+    order = df["seed"] if "seed" in df else pd.Series(range(len(df)))
+    notes = []
+    for _, idx in key.groupby(key, sort=False).groups.items():
+        idx = sorted(idx, key=lambda i: (order[i], i))
+        n = len(idx)
+        rx, ry = _ring_radius(we, n), _ring_radius(wt, n)
+        for k, i in enumerate(idx):
+            angle = np.pi / 2 - 2 * np.pi * k / max(n, 1)
+            x[i], y[i] = we[i] + rx * np.cos(angle), wt[i] + ry * np.sin(angle)
+        i0 = idx[0]
+        if n == 1:
+            notes.append((we[i0], wt[i0], str(labels[i0])))
+        else:
+            known = [i for i in idx if klass[i] in CLASS_COLORS]
+            text = "unlabelled"
+            if known:
+                cls, lab = _majority(klass[known], labels[known])
+                text = f"{lab} {int((labels[idx] == lab).sum())}/{n}".replace(", ", ",\n")
+            notes.append((we[i0], wt[i0], text))
+    several = len(notes) < len(df)
+    size = 30 if several else 60
+    fig = _new_figure(8.0, 6.0) if several else _new_figure(6.0, 4.6)
     ax = fig.subplots()
     for k, color in CLASS_COLORS.items():
         m = (klass == k).to_numpy()
-        ax.scatter(
-            df["w_e"][m],
-            df["w_t"][m],
-            s=60,
-            color=color,
-            label=CLASS_NAMES[k],
-            edgecolor="k",
-            zorder=3,
-        )
+        ax.scatter(x[m], y[m], s=size, color=color, label=CLASS_NAMES[k], edgecolor="k", zorder=3)
     other = ~klass.isin(list(CLASS_COLORS)).to_numpy()
     if other.any():
         ax.scatter(
-            df["w_e"][other],
-            df["w_t"][other],
-            s=60,
-            color="0.6",
-            label="unlabelled",
-            edgecolor="k",
-            zorder=3,
+            x[other], y[other], s=size, color="0.6", label="unlabelled", edgecolor="k", zorder=3
         )
-    for x, y, text in zip(df["w_e"], df["w_t"], labels, strict=True):
-        ax.annotate(text, (x, y), xytext=(4, 4), textcoords="offset points", fontsize=7)
+    if several:  # the grid points themselves, under their seeds' markers
+        pts = np.array([(a, b) for a, b, _ in notes])
+        ax.plot(pts[:, 0], pts[:, 1], "+", color="0.5", ms=5, zorder=2)
+    for px, py, text in notes:
+        off = (9, 6) if several else (4, 4)
+        box = {"fc": "white", "alpha": 0.6, "lw": 0, "pad": 0.5} if several else None
+        ax.annotate(
+            text, (px, py), xytext=off, textcoords="offset points", fontsize=7, va="top", bbox=box
+        )
     ax.set_xlabel("effort weight $w_e$")
     ax.set_ylabel("time weight $w_t$ [s]")
-    ax.set_title("reward weights -> skills")
+    ax.set_title("reward weights -> skills" + (" (one marker per seed)" if several else ""))
     ax.margins(0.15)
     ax.grid(alpha=0.3)
     # below the axes, so that no grid point's label hides behind it
@@ -213,4 +248,35 @@ def policy_figure(
         ax.legend(fontsize=7, loc="upper left", ncols=4)
         ax.set_xlim(t[0], t[-1])
     fig.suptitle(title)
+    return fig
+
+
+def tile_figure(
+    records: Sequence[EpisodeRecord], storyboard: np.ndarray | str | os.PathLike | None = None
+) -> Figure:
+    """A policy's gallery tile: its storyboard (when given) above the scale force of every
+    episode (the first thick, the others thin), the target force dashed and the first
+    episode's time to target dotted. No title: the gallery prints the label beside it."""
+    if not records:
+        raise ValueError("tile_figure needs at least one episode record")
+    fig = _new_figure(4.0, 3.4 if storyboard is not None else 1.9)
+    if storyboard is not None:
+        top, ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [1.3, 1]})
+        top.imshow(_storyboard_image(storyboard))
+        top.set_axis_off()
+    else:
+        ax = fig.subplots()
+    first = records[0]
+    for i, rec in enumerate(records):
+        style = {"lw": 1.4, "color": "k"} if i == 0 else {"lw": 0.6, "color": "0.4", "alpha": 0.6}
+        ax.plot(rec.time, rec.scale_force, **style)
+    target = first.target_mass * float(first.meta.get("gravity", 9.81))
+    ax.axhline(target, color="tab:red", ls="--", lw=1)
+    if np.isfinite(first.time_to_target):
+        ax.axvline(first.time_to_target, color="tab:red", ls=":", lw=1)
+    ax.set_xlim(first.time[0], first.time[-1])
+    ax.set_xlabel("time [s]", fontsize=7)
+    ax.set_ylabel("scale [N]", fontsize=7)
+    ax.tick_params(labelsize=6)
+    ax.grid(alpha=0.3)
     return fig

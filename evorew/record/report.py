@@ -21,13 +21,18 @@ import pandas as pd
 
 from evorew.io import atomic_write_bytes
 from evorew.pour.episode import EpisodeRecord
-from evorew.record import figures
+from evorew.record import figures, timing
+from evorew.record.gallery import gallery
+from evorew.record.paper import (
+    PAPER_COUNTS,
+    PAPER_TIME_TO_TARGET,
+    findings_markdown,
+    paper_findings,
+    seeds_against_weights,
+    seeds_markdown,
+)
 from evorew.record.run_data import RunData, load_run
 
-#: The paper's label counts out of 25 trained configurations.
-PAPER_COUNTS = {"original": 16, "other": 4, "none": 5}
-#: The paper's times to reach the target mass, seconds (fast and slow pouring).
-PAPER_TIME_TO_TARGET = {"fast": 5.5, "slow": 7.5}
 TABLE_COLUMNS = (
     "candidate",
     "w_t",
@@ -226,10 +231,13 @@ def write_report(
     run = load_run(run_dir)
     out = run.path / "report"
     library = library_entries(run)
+    tiles, effort = gallery(run, out / "figures", storyboard)
     md = _overview(run)
     md += _labels_section(run)
-    md += _timing_section(run.candidates)
+    md += _paper_sections(run.candidates, effort)
+    md += _timing_section(run)
     md += _figures_section(run, out / "figures", storyboard, max_skills, library)
+    md += tiles
     md += _library_section(run, library, out)
     md += _candidates_section(run.candidates)
     md += [
@@ -276,9 +284,22 @@ def _labels_section(run: RunData) -> list[str]:
     return md + [paper_comparison(cands, weight_map), "", speed_reference(run), ""]
 
 
-def _timing_section(cands: pd.DataFrame) -> list[str]:
-    """Total and mean training and evaluation seconds."""
-    timing = [
+def _paper_sections(cands: pd.DataFrame, effort: dict[str, float]) -> list[str]:
+    """Seeds against weights and the findings next to the paper's (:mod:`evorew.record.paper`);
+    nothing for a run without weights, seeds or labels."""
+    if not {"w_t", "w_e", "seed", "label", "label_class"} <= set(cands.columns):
+        return []
+    if not (cands["status"] == "done").any():
+        return []
+    seeds = seeds_markdown(seeds_against_weights(cands))
+    return seeds + findings_markdown(paper_findings(cands, effort))
+
+
+def _timing_section(run: RunData) -> list[str]:
+    """Total and mean training and evaluation seconds, and where the time went
+    (:func:`evorew.record.timing.time_breakdown`)."""
+    cands = run.candidates
+    rows = [
         {
             "phase": k,
             "total [s]": float(cands[c].sum()),
@@ -287,12 +308,13 @@ def _timing_section(cands: pd.DataFrame) -> list[str]:
         for k, c in (("train", "train_seconds"), ("eval", "eval_seconds"))
         if c in cands
     ]
-    return [
-        "## Timing",
-        "",
-        markdown_table(pd.DataFrame(timing)) if timing else "no timing columns",
-        "",
-    ]
+    md = ["## Timing", "", markdown_table(pd.DataFrame(rows)) if rows else "no timing columns"]
+    if rows and "status" in cands:
+        done = cands[cands["status"].isin(["done", "failed"])]["candidate"]
+        split = timing.split_training(cands, {c: run.metrics(c) for c in done})
+        phases = timing.time_breakdown(cands.join(split, on="candidate"))
+        md += ["", "Where the time went:", "", markdown_table(timing.breakdown_rows(phases))]
+    return md + [""]
 
 
 def _figures_section(
@@ -405,6 +427,8 @@ def markdown_to_html(text: str, title: str) -> str:
                 "<tr>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in cells) + "</tr>"
             )
             in_table = True
+        elif line.startswith(("<div", "</div>")):  # the gallery's tiles: HTML already
+            body.append(line)
         elif line.startswith("!["):
             alt, src = line[2:].split("](", 1)
             body.append(f'<p><img alt="{html.escape(alt)}" src="{src[:-1]}"></p>')
@@ -418,6 +442,8 @@ def markdown_to_html(text: str, title: str) -> str:
     style = (
         "body{font-family:sans-serif;max-width:70em;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 6px}img{max-width:100%}"
+        ".gallery{display:flex;flex-wrap:wrap;gap:8px}.tile{width:330px;border:1px solid #ccc;"
+        "padding:4px;font-size:12px}.tile p{margin:2px 0}"
     )
     return (
         f"<!doctype html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"

@@ -24,7 +24,7 @@ LEARN = PPOConfig(
     lr=3e-3,
     lr_schedule="constant",
 )
-TIMING = ["steps_per_s", "wall_s"]
+TIMING = ["steps_per_s", "wall_s", "rollout_s", "physics_s", "learn_s"]
 
 
 def make_env(n, seed):

@@ -35,9 +35,13 @@ def test_report_is_self_contained(tmp_path):
     assert "| train | 72.5 | 14.5 |" in text  # 12.5 + 13.5 + ... + 16.5
     assert '"sigma_t": 2.0' in text and "mixing because of synthetic data" in text
     html = (run / "report" / "report.html").read_text()
-    assert html.count("<img ") == 7 and "<table>" in html and "<h1>" in html
+    # the 7 figures, and the gallery's tiles: one per policy (5), linked, not embedded
+    assert html.count("<img ") == 7 + 5 and "<table>" in html and "<h1>" in html
+    assert html.count('<div class="tile"') == 5 and 'src="figures/tile_c0.png"' in html
     figs = {p.name for p in (run / "report" / "figures").iterdir()}
     assert {"weight_map.png", "weight_map.pdf", "gaussian_sampling.pdf"} <= figs
+    assert {f"tile_c{i}.png" for i in range(5)} <= figs
+    assert "## Seeds against weights" in text and "## Findings next to the paper's" in text
 
 
 def test_class_counts_scale_to_run_size():

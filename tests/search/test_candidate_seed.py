@@ -39,7 +39,7 @@ SETTINGS = ChunkSettings(
     eval_episodes=2,
     eval_seed=7,
 )
-TIMING = ["steps_per_s", "wall_s"]
+TIMING = ["steps_per_s", "wall_s", "rollout_s", "physics_s", "learn_s"]
 
 
 def _checkpoint(data: bytes) -> Checkpoint:
