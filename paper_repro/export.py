@@ -183,7 +183,7 @@ def export(run: Path, out: Path, command: str | None, wall_s: float | None) -> d
         # the run's report embeds its figures; the export links the copied files instead
         data = base64.b64encode(png.read_bytes()).decode()
         md = md.replace(f"(data:image/png;base64,{data})", f"(figures/{png.name})")
-    _write_report(out, md, run.name)
+    _write_report(out, with_paper_sections(md, cands[cols], episodes), run.name)
     found = findings(cands[cols], metrics, episodes)
     versions = meta.get("versions", {})
     if not recorded:
@@ -304,8 +304,9 @@ def readme(f: dict, name: str) -> str:
         "",
         "Files: `candidates.csv` (one row per policy), `episodes.csv` (one row per evaluation "
         "episode: features, the rubric's checks, its label), `report.md`, `report.html` (with "
-        "the gallery: one tile per policy) and `figures/` (the weight -> skill map, one panel "
-        "per skill, one tile per policy), `findings.json` (the numbers above).",
+        "the gallery of every policy where the run's report has one) and `figures/` (the "
+        "weight -> skill map, one panel per skill, one tile per policy in the gallery), "
+        "`findings.json` (the numbers above).",
         "",
     ]
     return "\n".join(lines)
@@ -415,11 +416,7 @@ def relabel(out: Path) -> dict:
     figures.save_figure(
         figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
     )
-    note = (
-        f"Labels re-made from the committed episode features by `python paper_repro/export.py "
-        f"--relabel {out}` with the labeller of commit `{commit}`; the skill panels are the "
-        "run's, re-titled."
-    )
+    note = relabel_note(out, commit)
     md = report.split("\n## Figures\n")[0]
     md = _section(md, "## Labels against the paper", [
         note, "", paper_comparison(cands, "figures/weight_map.png"), "",
@@ -435,11 +432,82 @@ def relabel(out: Path) -> dict:
     md = _section(md, "## Candidates", [table, "", "### Label explanations", "", *why, ""])
     cands.to_csv(out / "candidates.csv", index=False)
     episodes.to_csv(out / "episodes.csv", index=False)
-    (out / "report.md").write_text(md)
+    _write_report(out, with_paper_sections(md, cands, episodes), out.name)
     found = {**saved, **findings(cands, episodes=episodes)}
     found["relabelled"] = {"commit": commit, "speed": model.speed.describe()}
     (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
     (out / "README.md").write_text(readme(found, out.name) + "\n" + note + "\n")
+    return found
+
+
+def relabel_note(out: Path, commit: str) -> str:
+    """The line saying that an export's labels were re-made by :func:`relabel`."""
+    return (
+        f"Labels re-made from the committed episode features by `python paper_repro/export.py "
+        f"--relabel {out}` with the labeller of commit `{commit}`; the skill panels are the "
+        "run's, re-titled."
+    )
+
+
+#: The report's sections that :func:`with_paper_sections` writes, in order.
+PAPER_SECTIONS = ("## Seeds against weights", "## Findings next to the paper's")
+
+
+def with_paper_sections(md: str, cands: pd.DataFrame, episodes: pd.DataFrame) -> str:
+    """``md`` (a report) with its seeds-against-weights and findings sections made from the
+    tables: replaced where the report has them, else put after its labels section."""
+    effort = paper.policy_effort(episodes).to_dict() if "mean_effort" in episodes else None
+    bodies = [
+        paper.seeds_markdown(paper.seeds_against_weights(cands)),
+        paper.findings_markdown(paper.paper_findings(cands, effort)),
+    ]
+    for heading, body in zip(PAPER_SECTIONS, bodies, strict=True):
+        if heading in md.splitlines():
+            md = _section(md, heading, body[2:])
+            continue
+        lines = md.splitlines()
+        at = next(
+            (i for i, ln in enumerate(lines) if ln.startswith("## Timing") or ln == "## Figures"),
+            len(lines),
+        )
+        md = "\n".join(lines[:at] + body + lines[at:]) + "\n"
+    return md
+
+
+def refresh(out: Path) -> dict:
+    """Recompute a committed export's findings.json, README, weight -> skill map, report
+    sections and report.html from its CSVs, keeping its labels, provenance and the findings
+    that need the run (the reward terms). A provenance without slices gets one, made of its
+    command, commit, machine and wall time. Returns the findings."""
+    from evorew.record import figures
+
+    cands = pd.read_csv(out / "candidates.csv")
+    episodes = pd.read_csv(out / "episodes.csv")
+    saved = json.loads((out / "findings.json").read_text())
+    found = {**saved, **findings(cands, episodes=episodes)}
+    p = found["provenance"]
+    if not p.get("slices"):
+        p["slices"] = [
+            {
+                "command": p["command"],
+                "commit": p["commit"],
+                "machine": p["machine"],
+                "started": p.get("created"),
+                "ended": None,
+                "wall_s": p.get("wall_s"),
+                "phases_s": {},
+                "stop": "complete",
+            }
+        ]
+    figures.save_figure(
+        figures.weight_skill_map_figure(cands), out / "figures" / "weight_map", formats=("png",)
+    )
+    md = with_paper_sections((out / "report.md").read_text(), cands, episodes)
+    _write_report(out, md, out.name)
+    (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
+    note = found.get("relabelled")
+    tail = "\n" + relabel_note(out, note["commit"]) + "\n" if note else ""
+    (out / "README.md").write_text(readme(found, out.name) + tail)
     return found
 
 
@@ -461,16 +529,26 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("run", type=Path, help="the run store (with --relabel: the export)")
     ap.add_argument("--out", type=Path)
-    ap.add_argument("--command", help="the command that made the run")
+    ap.add_argument(
+        "--command",
+        help="the command that made the run (only for a run without paper_repro_slices.json)",
+    )
     ap.add_argument("--wall-s", type=float, default=None, help="its wall time, seconds")
     ap.add_argument(
         "--relabel", action="store_true", help="label a committed export anew (see relabel)"
     )
+    ap.add_argument(
+        "--refresh",
+        action="store_true",
+        help="recompute a committed export's findings, README and report from its CSVs",
+    )
     args = ap.parse_args(argv)
     if args.relabel:
         f = relabel(args.run)
-    elif args.out is None or args.command is None:
-        ap.error("--out and --command are needed to export a run (or give --relabel EXPORT)")
+    elif args.refresh:
+        f = refresh(args.run)
+    elif args.out is None:
+        ap.error("--out is needed to export a run (or give --relabel / --refresh EXPORT)")
     else:
         f = export(args.run, args.out, args.command, args.wall_s)
     print(json.dumps({k: v for k, v in f.items() if k != "provenance"}, indent=1, default=str))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import math
 import os
 import signal
 import subprocess
@@ -157,49 +158,159 @@ def test_resume_may_move_a_run_onto_ray(tmp_path, capsys):
     assert (pd.read_parquet(out / "candidates.parquet")["status"] == "done").all()
 
 
-QUICK = ROOT / "paper_repro" / "results" / "quick"
+RESULTS = ROOT / "paper_repro" / "results"
+QUICK = RESULTS / "quick"
+#: The committed exports whose findings are recomputed here (each skipped until committed).
+EXPORTS = ("quick", "paper")
 
 
-def _export_module():
+def _script(name: str):
     spec = importlib.util.spec_from_file_location(
-        "paper_repro_export", ROOT / "paper_repro" / "export.py"
+        f"paper_repro_{name}", ROOT / "paper_repro" / f"{name}.py"
     )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
 
 
+def _export_module():
+    return _script("export")
+
+
 def _same(a, b) -> bool:
     if isinstance(a, dict) and isinstance(b, dict):
         return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
     if isinstance(a, float) and isinstance(b, float):
         return (a != a and b != b) or abs(a - b) < 1e-9
     return a == b
 
 
-@pytest.mark.skipif(not (QUICK / "findings.json").is_file(), reason="no committed quick result")
-def test_the_committed_quick_result_agrees_with_its_tables_and_report():
-    """The committed quick-profile result (paper_repro/export.py) is consistent: its findings are
-    what its tables say, and its report's class counts are the labels' counts."""
+@pytest.mark.parametrize("name", EXPORTS)
+def test_a_committed_result_agrees_with_its_tables_and_report(name):
+    """A committed result (paper_repro/export.py) is consistent: its findings are what its
+    tables say (recomputed here from the CSVs), and its report's and README's counts are the
+    labels' counts."""
     import json
 
+    folder = RESULTS / name
+    if not (folder / "findings.json").is_file():
+        pytest.skip(f"no committed {name} result")
     export = _export_module()
-    cands = pd.read_csv(QUICK / "candidates.csv")
-    episodes = pd.read_csv(QUICK / "episodes.csv")
-    saved = json.loads((QUICK / "findings.json").read_text())
-    again = export.findings(cands)
+    cands = pd.read_csv(folder / "candidates.csv")
+    episodes = pd.read_csv(folder / "episodes.csv")
+    saved = json.loads((folder / "findings.json").read_text())
+    again = export.findings(cands, episodes=episodes)
     for key in again:
         assert _same(again[key], saved[key]), key
-    assert len(cands) == 25 and set(cands["w_t"].round(6)) == {1.0, 2.5, 4.0, 5.5, 7.0}
+    n_seeds = cands["seed"].nunique()
+    assert len(cands) == 25 * n_seeds and set(cands["w_t"].round(6)) == {1.0, 2.5, 4.0, 5.5, 7.0}
+    assert n_seeds == (3 if name == "paper" else 1)
     done = cands[cands["status"] == "done"]
     assert set(episodes["candidate"]) == set(done["candidate"])
     # every policy's label is its episodes' majority label
     majority = episodes.groupby("candidate")["label"].agg(lambda s: s.value_counts().index[0])
     for cid, label in done.set_index("candidate")["label"].items():
         assert label == majority[cid] or (episodes["candidate"] == cid).sum() % 2 == 0, cid
-    report = (QUICK / "report.md").read_text()
+    report = (folder / "report.md").read_text()
     for klass, n in saved["class_counts"].items():
         assert f"| {klass} | {n} |" in report, klass
-    assert (QUICK / "figures" / "weight_map.png").is_file()
-    readme = (QUICK / "README.md").read_text()
+    assert (folder / "figures" / "weight_map.png").is_file()
+    readme = (folder / "README.md").read_text()
     assert saved["provenance"]["commit"] in readme and "command:" in readme
+    for sl in saved["provenance"]["slices"]:  # every slice of the run, in the README
+        assert f"`{sl['command']}`" in readme and f"`{sl['commit']}`" in readme
+
+    # seeds against weights, recomputed independently of evorew.record.paper
+    s = saved["seeds_against_weights"]
+    key = done["w_t"].round(6).astype(str) + "/" + done["w_e"].round(6).astype(str)
+    per = done.groupby(key)["label"]
+    assert s["configurations"] == 25 and s["seeds_per_configuration"] == [n_seeds]
+    assert s["share_configurations_all_agree"] == pytest.approx((per.nunique() == 1).mean())
+    assert s["class_counts_by_policy"] == {
+        k: int((done["label_class"] == k).sum()) for k in ("original", "other", "none")
+    }
+    assert sum(s["class_counts_by_configuration"].values()) == 25
+    heading = "## Seeds against weights"
+    assert heading in report and heading in readme
+    bc = s["class_counts_by_configuration"]
+    for k in bc:
+        row = f"| {k} | {bc[k]} | {s['class_counts_by_policy'][k]} |"
+        assert row in report and row in readme, row
+
+    # the findings next to the paper's
+    f = saved["paper_findings"]
+    original = done[done["label_class"] == "original"]
+    ok = original["time_to_target_mean"].notna()
+    rho = original.loc[ok, "w_t"].corr(original.loc[ok, "time_to_target_mean"], method="spearman")
+    assert _same(f["spearman_w_t_time_to_target"]["pooled"], float(rho))
+    effort = episodes.groupby("candidate")["mean_effort"].mean()
+    eff = done.set_index("candidate")["w_e"].to_frame().join(effort)
+    rho_e = eff["w_e"].corr(eff["mean_effort"], method="spearman")
+    assert _same(f["spearman_w_e_effort"]["pooled"], float(rho_e))
+    for skill, o in f["other_skills"].items():
+        held = done[done["label"].str.startswith(skill)]
+        assert o["appears"] == bool(len(held)) and len(o["policies"]) == len(held)
+    for kind in ("fast", "slow"):
+        m = original[original["label"].str.startswith(kind)]["time_to_target_mean"].dropna()
+        assert _same(f["pour_times"][kind]["median_s"], float(m.median()) if len(m) else math.nan)
+    assert "## Findings next to the paper's" in report
+    assert (folder / "report.html").is_file() and "<h1>" in (folder / "report.html").read_text()
+    assert "## Where the wall time went" in readme
+
+
+def test_estimate_projects_the_paper_profile_from_the_quick_result():
+    run = _module()
+    config = run.build_config("paper", [])
+    e = run.estimate(config, QUICK)
+    cands = pd.read_csv(QUICK / "candidates.csv")
+    per_step = cands["train_seconds"].sum() / cands["train_env_steps"].sum()
+    assert e["policies"] == 75 and e["env_steps_per_policy"] == config.ppo.total_env_steps
+    assert e["train_s"] == pytest.approx(75 * config.ppo.total_env_steps * per_step)
+    per_episode = cands["eval_seconds"].sum() / 250  # 25 policies x 10 episodes
+    assert e["eval_s"] == pytest.approx(75 * 10 * per_episode)
+    assert e["total_s"] == pytest.approx(e["train_s"] + e["eval_s"])
+    text = run.estimate_text(e)
+    assert "75 policies" in text and f"{e['total_s'] / 3600:.2f} h" in text
+
+
+def test_estimate_cli_and_its_errors(tmp_path, capsys):
+    run = _module()
+    assert run.main(["--estimate", str(QUICK), "--profile", "paper"]) == 0
+    assert "projected from" in capsys.readouterr().out
+    assert run.main(["--estimate", str(tmp_path)]) == 2
+    assert "neither candidates.parquet nor candidates.csv" in capsys.readouterr().err
+    assert run.main([]) == 2 and "--out RUN is needed" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
+    """Two invocations of run.py (a budget stop, then the rest) are two slices; the export's
+    README and findings.json list both, with the total wall time."""
+    import json
+
+    run, export = _module(), _export_module()
+    out = tmp_path / "run"
+    fake = ["backend=fake", "fake.steps=24", "population=1"]
+    args = ["--out", str(out)] + [a for o in fake for a in ("--set", o)]
+    assert run.main([*args, "--set", "budget.max_trainings=2"]) == 0
+    assert run.main(["--out", str(out), "--set", "budget.max_trainings=0"]) == 0
+    recorded = json.loads((out / "paper_repro_slices.json").read_text())
+    assert len(recorded) == 2
+    assert recorded[0]["stop"] == "training budget of 2 reached"
+    assert recorded[1]["stop"] == "complete" and recorded[1]["command"].endswith(
+        "--set budget.max_trainings=0"
+    )
+    assert all(s["wall_s"] > 0 and "search" in s["phases_s"] for s in recorded)
+    f = export.export(out, tmp_path / "export", None, None)
+    assert f["provenance"]["slices"] == recorded
+    assert f["provenance"]["wall_s"] == pytest.approx(sum(s["wall_s"] for s in recorded))
+    readme = (tmp_path / "export" / "README.md").read_text()
+    assert "in 2 slices" in readme and "| 2 | `python paper_repro/run.py --out" in readme
+    assert "## Where the wall time went" in readme and "| report |" in readme
+    assert (tmp_path / "export" / "report.html").is_file()
+    capsys.readouterr()
+    with pytest.raises(SystemExit, match="--command"):
+        (out / "paper_repro_slices.json").unlink()
+        export.export(out, tmp_path / "export2", None, None)

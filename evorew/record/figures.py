@@ -158,7 +158,13 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
         off = (9, 6) if several else (4, 4)
         box = {"fc": "white", "alpha": 0.6, "lw": 0, "pad": 0.5} if several else None
         ax.annotate(
-            text, (px, py), xytext=off, textcoords="offset points", fontsize=7, va="top", bbox=box
+            text,
+            (px, py),
+            xytext=off,
+            textcoords="offset points",
+            fontsize=7,
+            bbox=box,
+            va="top" if several else "baseline",
         )
     ax.set_xlabel("effort weight $w_e$")
     ax.set_ylabel("time weight $w_t$ [s]")
