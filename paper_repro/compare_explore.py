@@ -30,6 +30,10 @@ It writes to ``--out`` (all from the run stores, nothing re-simulated):
 * ``skills_vs_env_steps.png``: distinct skills found against env steps, both methods;
 * ``README.md``: what it shows and how it was made.
 
+``--grid-from RUN`` takes the grid's side from a finished grid run of the same config with
+those training seeds among its seeds (the paper profile's ``runs/paper``: seeds 0, 1, 2), so
+that only explore trains.
+
 Env steps are counted in the run's planning order (a policy's steps count when it finishes;
 the members of a chunk train in lockstep, so within a chunk this order is a convention). Only
 policies whose cumulative steps stay within B count, so a last explore chunk that went past B
@@ -180,17 +184,58 @@ def found(cands: pd.DataFrame, budget: int) -> tuple[pd.DataFrame, dict]:
     return first, summary
 
 
-def analyse(runs: Path, seeds: list[int], budget: int) -> dict:
-    """The comparison of the runs present under ``runs`` (see the module docstring)."""
+def grid_from(run_dir: Path, config: SearchConfig, seed: int) -> pd.DataFrame:
+    """The grid policies of training seed ``seed`` in the finished, labelled grid run at
+    ``run_dir`` (e.g. the paper profile's), in its planning order; its config must be the
+    grid's but for the seeds (and budget, and where it ran). A policy's result depends only on
+    its weights and seed, not on the other members of its chunk, so these are the policies a
+    one-seed grid would train."""
+    from evorew.search import loop
+    from evorew.search.plan import FINISHED
+    from evorew.search.store import RunStore
+
+    store = RunStore.open(run_dir)
+    saved = from_dict(SearchConfig, store.meta["config"])
+    if store.meta.get("mode") != "grid" or seed not in saved.seeds:
+        raise ConfigError(f"{run_dir} is no grid run with training seed {seed}")
+    free = (*loop.RESUME_CHANGES, "seeds")
+    bad = [
+        k
+        for k in paper_run._diff(to_dict(saved), to_dict(config))
+        if k not in free and not k.startswith("budget.")
+    ]
+    if bad:
+        raise ConfigError(f"{run_dir} ran another config than the grid's ({', '.join(bad)})")
+    cands = store.candidates()
+    cands = cands[cands["seed"] == seed]
+    if not cands["status"].isin(FINISHED).all() or not (cands["label"] != "").any():
+        raise ConfigError(
+            f"{run_dir} has unfinished or unlabelled policies of seed {seed}: finish it first "
+            f"(python paper_repro/run.py --out {run_dir})"
+        )
+    return cands.reset_index(drop=True)
+
+
+def analyse(
+    runs: Path,
+    seeds: list[int],
+    budget: int,
+    grids: dict[int, tuple[str, pd.DataFrame]] | None = None,
+) -> dict:
+    """The comparison of the runs present under ``runs`` (see the module docstring);
+    ``grids``: seed -> (where, candidates) of grid policies taken from another run."""
     per, firsts = [], []
     for method in METHODS:
         for s in seeds:
             path = runs / f"{method}_s{s}"
-            if not (path / "candidates.parquet").is_file():
+            if method == "grid" and grids and s in grids:
+                where, cands = grids[s]
+            elif (path / "candidates.parquet").is_file():
+                where, cands = str(path), pd.read_parquet(path / "candidates.parquet")
+            else:
                 continue
-            cands = pd.read_parquet(path / "candidates.parquet")
             first, summary = found(cands, budget)
-            per.append({"method": method, "seed": s, "run": str(path), **summary})
+            per.append({"method": method, "seed": s, "run": where, **summary})
             firsts.append(first.assign(method=method, seed=s))
     table = pd.DataFrame(per)
     first = pd.concat(firsts, ignore_index=True) if firsts else pd.DataFrame()
@@ -393,6 +438,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="override a config key of both methods, e.g. --set ppo.total_env_steps=2048",
     )
     p.add_argument(
+        "--grid-from",
+        type=Path,
+        metavar="RUN",
+        help="take the grid's policies of each seed from this finished grid run (e.g. the "
+        "paper profile's runs/paper) instead of training them",
+    )
+    p.add_argument(
         "--analyse-only", action="store_true", help="write the outputs from the runs as they are"
     )
     return p.parse_args(argv)
@@ -415,12 +467,20 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, ValueError) as e:
         print(f"paper_repro/compare_explore.py: {e}", file=sys.stderr)
         return 2
+    try:
+        grids = {
+            s: (f"{args.grid_from} (seed {s})", grid_from(args.grid_from, config, s))
+            for s in (args.seeds if args.grid_from else [])
+        }
+    except (ConfigError, StoreError) as e:
+        print(f"paper_repro/compare_explore.py: {e}", file=sys.stderr)
+        return 2
     argv = list(sys.argv[1:] if argv is None else argv)
     record = slices.Slice(args.runs, slices.command_line("paper_repro/compare_explore.py", argv))
     stop, phases = "complete", {}
     try:
         for s in [] if args.analyse_only else args.seeds:
-            for method in METHODS:
+            for method in [m for m in METHODS if not (m == "grid" and s in grids)]:
                 run_dir = args.runs / f"{method}_s{s}"
                 print(f"{method}, seed {s}: {run_dir}", flush=True)
                 t0 = time.monotonic()
@@ -441,7 +501,7 @@ def main(argv: list[str] | None = None) -> int:
         print("interrupted; run the same command again to go on", file=sys.stderr)
         return 130
     record.end(stop, phases)
-    result = analyse(args.runs, args.seeds, budget_steps(config))
+    result = analyse(args.runs, args.seeds, budget_steps(config), grids)
     result = write_outputs(args.out, result, config, args.runs, args.explore_population)
     print(result["statement"])
     print(f"results: {args.out}/ (README.md, explore_vs_grid.csv/json, first_found.csv, figure)")

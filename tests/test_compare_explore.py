@@ -140,3 +140,29 @@ def test_real_backend_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     ratio = result["ratio_explore_over_grid"]
     assert result["reaches_aim"] == (ratio == ratio and not math.isnan(ratio) and ratio >= 1.5)
     assert "the aim" in result["statement"] or "Neither method" in result["statement"]
+
+
+@pytest.mark.slow
+def test_grid_from_a_finished_grid_run_trains_only_explore(tmp_path, capsys):
+    ce = _module()
+    fake = ["--set", "backend=fake", "--set", "fake.steps=24", "--set", "ppo.total_env_steps=512"]
+    paper = tmp_path / "paper"
+    grid = ["--profile", "smoke", "--out", str(paper), "--set", "seeds=[0, 1]", *fake]
+    assert ce.paper_run.main([*grid, "--set", "budget.max_trainings=5"]) == 0
+    capsys.readouterr()
+    args = _args(tmp_path, "--seeds", "0", "1", "--grid-from", str(paper), *fake)
+    assert ce.main(args) == 2  # seed 1's policies are not all trained yet
+    assert "finish it first" in capsys.readouterr().err
+    assert ce.paper_run.main(["--out", str(paper), "--set", "budget.max_trainings=0"]) == 0
+    assert ce.main(args) == 0
+    assert not (tmp_path / "runs" / "grid_s0").exists()  # taken from the run, not trained
+    assert (tmp_path / "runs" / "explore_s1" / "candidates.parquet").is_file()
+    table = pd.read_csv(tmp_path / "out" / "explore_vs_grid.csv").set_index(["method", "seed"])
+    cands = pd.read_parquet(paper / "candidates.parquet")
+    for s in (0, 1):
+        mine = cands[cands["seed"] == s]
+        assert table.loc[("grid", s), "policies"] == len(mine) == 4
+        assert table.loc[("grid", s), "distinct_labels"] == mine["label"].nunique()
+    other = _args(tmp_path, "--seeds", "0", "--grid-from", str(paper), *fake[:2])
+    assert ce.main([*other, "--set", "eval_episodes=3"]) == 2
+    assert "eval_episodes" in capsys.readouterr().err

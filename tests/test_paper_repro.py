@@ -107,7 +107,11 @@ def test_smoke_profile_end_to_end(tmp_path):
         assert row + f"{paper * 4 / 25:.4g} |" in report
     assert "Fast vs slow pour" in report and "figures/weight_map.png" in report
     assert (out / "report" / "figures" / "weight_map.png").is_file()
-    assert (out / "report" / "report.html").is_file()
+    html = (out / "report" / "report.html").read_text()
+    # the gallery: one tile per policy, its storyboard rendered from the task
+    assert html.count('<div class="tile"') == 4 == len(list(out.glob("report/figures/tile_*.png")))
+    assert "## Seeds against weights" in report and "## Findings next to the paper's" in report
+    assert "| physics |" in report and "| learner |" in report  # where the time went
 
     rrd = {p.name for p in (out / "recordings").glob("*.rrd")}
     assert "overview.rrd" in rrd and len(rrd) == 1 + len(cands)
@@ -310,6 +314,7 @@ def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
     assert "in 2 slices" in readme and "| 2 | `python paper_repro/run.py --out" in readme
     assert "## Where the wall time went" in readme and "| report |" in readme
     assert (tmp_path / "export" / "report.html").is_file()
+    assert len(list((tmp_path / "export" / "figures").glob("tile_*.png"))) == 4  # the gallery
     capsys.readouterr()
     with pytest.raises(SystemExit, match="--command"):
         (out / "paper_repro_slices.json").unlink()
