@@ -7,7 +7,7 @@ and the paper's grid, at the same env-step budget on the same task, N seeds each
 For each seed s it runs (in ``RUNS/grid_s{s}`` and ``RUNS/explore_s{s}``, labelled like any run):
 
 * the grid: every configuration of the profile once, trained with seed s: its budget B is the
-  configurations x ``ppo.total_env_steps``;
+  configurations x the env steps of one policy (``ppo.total_env_steps`` in whole updates);
 * explore: master seed s, ``--explore-population`` children per generation (generation 0 is
   the baseline and random mutations of it, trained from scratch; later children fine-tune
   their parent with probability ``inherit_prob``), parents by novelty, stopped by
@@ -67,11 +67,13 @@ SKILL_CLASSES = ("original", "other")
 
 
 def budget_steps(config: SearchConfig) -> int:
-    """The grid's env-step budget with one seed: its configurations x ``ppo.total_env_steps``."""
+    """The grid's env-step budget with one seed: its configurations x the env steps a policy
+    trains from scratch (``ppo.num_updates`` x ``ppo.batch_size``: ``ppo.total_env_steps``
+    rounded down to whole updates)."""
     from evorew.search.plan import plan_grid
 
     one = dataclasses.replace(config, seeds=(config.seeds[0],))
-    return len(plan_grid(one)[0]) * config.ppo.total_env_steps
+    return len(plan_grid(one)[0]) * config.ppo.num_updates * config.ppo.batch_size
 
 
 def method_configs(config: SearchConfig, seed: int, population: int) -> dict[str, SearchConfig]:
@@ -381,7 +383,7 @@ def write_outputs(
         f"**{result['statement']}**",
         "",
         f"Budget per run: {result['budget_env_steps']:,} env steps (the grid's configurations "
-        f"x {config.ppo.total_env_steps:,}).",
+        f"x {config.ppo.num_updates * config.ppo.batch_size:,} per policy).",
         "",
         markdown_table(csv) if len(csv) else "_No run has finished yet._",
         "",
@@ -457,12 +459,11 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = paper_run.build_config(args.profile, args.overrides)
         plans = {s: method_configs(config, s, args.explore_population) for s in args.seeds}
-        if plans[args.seeds[0]]["explore"].population * config.ppo.total_env_steps > budget_steps(
-            config
-        ):
+        per_policy = config.ppo.num_updates * config.ppo.batch_size
+        if args.explore_population * per_policy >= budget_steps(config):
             raise ConfigError(
-                f"--explore-population {args.explore_population} trains more than the budget "
-                "in generation 0 alone; give a smaller one"
+                f"--explore-population {args.explore_population} spends the whole budget in "
+                "generation 0 (from scratch, before any inheritance); give a smaller one"
             )
     except (ConfigError, ValueError) as e:
         print(f"paper_repro/compare_explore.py: {e}", file=sys.stderr)

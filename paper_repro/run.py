@@ -7,7 +7,7 @@ Profiles (``paper_repro/profiles/<name>.toml``, :class:`evorew.search.config.Sea
 
 * ``smoke``: a 2 x 2 grid, 1 seed, a tiny PPO budget, 2 evaluation episodes (minutes; CI);
 * ``quick``: all 25 configurations, 1 seed, a reduced budget;
-* ``paper``: 25 configurations x 3 seeds x 10 evaluation episodes, 1,200,000 env steps each.
+* ``paper``: 25 configurations x 3 seeds x 10 evaluation episodes, the default PPO budget.
 
 The run goes grid -> labels -> rerun recordings -> report
 (:func:`evorew.pipeline.run_pipeline`). If ``OUT/run.json`` exists the run is resumed (run the

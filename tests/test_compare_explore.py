@@ -63,7 +63,8 @@ def test_budget_is_the_grids_and_explore_must_inherit():
     from evorew.config import ConfigError
 
     base = ce.paper_run.build_config("paper", [])
-    assert ce.budget_steps(base) == 25 * base.ppo.total_env_steps
+    per_policy = base.ppo.num_updates * base.ppo.batch_size  # whole updates
+    assert ce.budget_steps(base) == 25 * per_policy <= 25 * base.ppo.total_env_steps
     plans = ce.method_configs(base, 1, 5)
     grid, explore = plans["grid"], plans["explore"]
     assert grid.seeds == (1,) and grid.budget.max_env_steps == 0
@@ -86,14 +87,15 @@ def _args(tmp_path, *extra):
 @pytest.mark.slow
 def test_fake_backend_end_to_end_resumes_and_keeps_its_work(tmp_path, capsys):
     ce = _module()
-    fake = ["--set", "backend=fake", "--set", "fake.steps=24", "--set", "ppo.total_env_steps=512"]
+    # 2 updates of the smoke profile's 8 x 64: the 1024 env steps the fake backend reports
+    fake = ["--set", "backend=fake", "--set", "fake.steps=24", "--set", "ppo.total_env_steps=1024"]
     assert ce.main(_args(tmp_path, "--seeds", "0", "1", *fake)) == 0
     out = tmp_path / "out"
     table = pd.read_csv(out / "explore_vs_grid.csv")
     assert sorted(zip(table["method"], table["seed"], strict=True)) == [
         ("explore", 0), ("explore", 1), ("grid", 0), ("grid", 1)
     ]  # fmt: skip
-    budget = 4 * 512  # the smoke grid's 4 configurations
+    budget = 4 * 1024  # the smoke grid's 4 configurations
     assert (table["env_steps"] <= budget).all()
     result = json.loads((out / "explore_vs_grid.json").read_text())
     assert result["budget_env_steps"] == budget and result["aim_ratio"] == 1.5
@@ -145,7 +147,8 @@ def test_real_backend_end_to_end_at_a_tiny_budget(tmp_path, capsys):
 @pytest.mark.slow
 def test_grid_from_a_finished_grid_run_trains_only_explore(tmp_path, capsys):
     ce = _module()
-    fake = ["--set", "backend=fake", "--set", "fake.steps=24", "--set", "ppo.total_env_steps=512"]
+    # 2 updates of the smoke profile's 8 x 64: the 1024 env steps the fake backend reports
+    fake = ["--set", "backend=fake", "--set", "fake.steps=24", "--set", "ppo.total_env_steps=1024"]
     paper = tmp_path / "paper"
     grid = ["--profile", "smoke", "--out", str(paper), "--set", "seeds=[0, 1]", *fake]
     assert ce.paper_run.main([*grid, "--set", "budget.max_trainings=5"]) == 0

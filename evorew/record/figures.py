@@ -265,13 +265,17 @@ def tile_figure(
     episode's time to target dotted. No title: the gallery prints the label beside it."""
     if not records:
         raise ValueError("tile_figure needs at least one episode record")
-    fig = _new_figure(4.0, 3.4 if storyboard is not None else 1.9)
+    width, curve = 4.8, 1.9  # inches: the tile's width, the scale curve's height
     if storyboard is not None:
-        top, ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [1.3, 1]})
-        top.imshow(_storyboard_image(storyboard))
+        board = _storyboard_image(storyboard)
+        height = width * board.shape[0] / board.shape[1]  # the storyboard fills the width
+        fig = _new_figure(width, height + curve)
+        top, ax = fig.subplots(2, 1, gridspec_kw={"height_ratios": [height, curve]})
+        top.imshow(board)
         top.set_axis_off()
     else:
-        ax = fig.subplots()
+        ax = _new_figure(width, curve).subplots()
+        fig = ax.figure
     first = records[0]
     for i, rec in enumerate(records):
         style = {"lw": 1.4, "color": "k"} if i == 0 else {"lw": 0.6, "color": "0.4", "alpha": 0.6}

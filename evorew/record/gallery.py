@@ -22,7 +22,7 @@ from evorew.pour.episode import EpisodeRecord
 from evorew.record import figures
 from evorew.record.run_data import RunData
 
-#: Resolution of the tile images (a tile is 4 inches wide: 320 pixels).
+#: Resolution of the tile images (a tile is 4.8 inches wide: 384 pixels).
 TILE_DPI = 80
 
 Storyboard = Callable[[EpisodeRecord], np.ndarray]
@@ -49,7 +49,7 @@ def tile_html(row: pd.Series, image: str | None) -> str:
     cid, label = str(row["candidate"]), row.get("label", "")
     agree = row.get("label_agreement", float("nan"))
     img = (
-        f'<img src="{e(image)}" alt="{e(cid)}: storyboard and scale force" width="320">'
+        f'<img src="{e(image)}" alt="{e(cid)}: storyboard and scale force" width="384">'
         if image
         else f"<p><i>no episodes ({e(row.get('status', '?'))}: {e(row.get('reason', ''))})</i></p>"
     )

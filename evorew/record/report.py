@@ -440,9 +440,9 @@ def markdown_to_html(text: str, title: str) -> str:
     body.append("</table>" if in_table else "")
     body.append("</ul>" if in_list else "")
     style = (
-        "body{font-family:sans-serif;max-width:70em;margin:auto}table{border-collapse:collapse}"
+        "body{font-family:sans-serif;max-width:80em;margin:auto}table{border-collapse:collapse}"
         "td,th{border:1px solid #ccc;padding:2px 6px}img{max-width:100%}"
-        ".gallery{display:flex;flex-wrap:wrap;gap:8px}.tile{width:330px;border:1px solid #ccc;"
+        ".gallery{display:flex;flex-wrap:wrap;gap:8px}.tile{width:392px;border:1px solid #ccc;"
         "padding:4px;font-size:12px}.tile p{margin:2px 0}"
     )
     return (

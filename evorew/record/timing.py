@@ -21,7 +21,8 @@ import pandas as pd
 
 #: Phases of :func:`time_breakdown`, in order, with what each one is.
 PHASES = {
-    "physics": "stepping the MuJoCo simulations during training rollouts",
+    "physics": "stepping the env during training rollouts (the MuJoCo simulations, their "
+    "measurements and observations)",
     "policy inference": "acting (the policy network) and bookkeeping during rollouts",
     "learner": "the PPO updates (gradient steps)",
     "training setup": "building the envs, compiling, checkpoints (training wall time not in an "
