@@ -147,6 +147,7 @@ def estimate(config: SearchConfig, source: Path) -> dict:
     eval_s = policies * config.eval_episodes * eval_per_episode
     return {
         "source": str(source),
+        "task_differs": _task_differs(source, config),
         "source_policies": int(len(done)),
         "train_s_per_member_env_step": train_per_step,
         "eval_s_per_episode": eval_per_episode,
@@ -171,8 +172,28 @@ def _episodes_per_policy(source: Path, done: pd.DataFrame) -> float:
     )
 
 
+def _task_differs(source: Path, config: SearchConfig) -> list[str] | None:
+    """The task keys in which the measured run's task (its run.json, or an export's
+    findings.json) differs from ``config``'s; None when the source does not say."""
+    task = None
+    if (source / "run.json").is_file():
+        task = json.loads((source / "run.json").read_text()).get("config", {}).get("task")
+    elif (source / "findings.json").is_file():
+        task = json.loads((source / "findings.json").read_text())["provenance"].get("task")
+    if not isinstance(task, dict):
+        return None
+    return _diff(task, to_dict(config.task))
+
+
 def estimate_text(e: dict) -> str:
     """The projection of :func:`estimate`, in words."""
+    differs = e.get("task_differs")
+    warn = (
+        f"\nwarning: measured on another task ({', '.join(differs)} differ): re-measure on "
+        "this one (e.g. a --profile quick run) for a projection that holds"
+        if differs
+        else ""
+    )
     return (
         f"projected from {e['source']} ({e['source_policies']} policies): "
         f"{e['train_s_per_member_env_step'] * 1e6:.0f} s of training per million member env "
@@ -180,7 +201,7 @@ def estimate_text(e: dict) -> str:
         f"{e['policies']} policies x {e['env_steps_per_policy']:,} env steps: training "
         f"{e['train_s'] / 3600:.2f} h; x {e['eval_episodes']} episodes: evaluation "
         f"{e['eval_s'] / 3600:.2f} h; total {e['total_s'] / 3600:.2f} h on that machine "
-        "(labels, recordings and the report not included)"
+        "(labels, recordings and the report not included)" + warn
     )
 
 

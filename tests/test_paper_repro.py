@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from evorew.config import load_config
+from evorew.config import load_config, to_dict
 from evorew.pour.config import TaskConfig
 from evorew.search.config import SearchConfig
 
@@ -277,6 +277,13 @@ def test_estimate_projects_the_paper_profile_from_the_quick_result():
     assert e["total_s"] == pytest.approx(e["train_s"] + e["eval_s"])
     text = run.estimate_text(e)
     assert "75 policies" in text and f"{e['total_s'] / 3600:.2f} h" in text
+    import json
+
+    task = json.loads((QUICK / "findings.json").read_text())["provenance"]["task"]
+    ref = to_dict(config.task)
+    differs = [k for k in set(task) | set(ref) if task.get(k) != ref.get(k)]
+    assert (e["task_differs"] != []) == bool(differs)  # the quick result predates the task
+    assert ("warning: measured on another task" in text) == bool(differs)
 
 
 def test_estimate_cli_and_its_errors(tmp_path, capsys):
