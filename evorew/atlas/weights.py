@@ -15,7 +15,7 @@ import numpy as np
 
 from evorew.reward import RewardWeights
 from evorew.search.config import SearchConfig
-from evorew.search.mutation import make_grid, mutate
+from evorew.search.mutation import mutate
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,27 +48,13 @@ def _unit(w, lo: float, hi: float) -> np.ndarray:
 
 def grid_box(config: SearchConfig) -> Box:
     """The box spanned by the grid of ``config`` (its 25 points for the default z-scores)."""
-    g = make_grid(
-        config.baseline,
-        config.sigma_t,
-        config.sigma_e,
-        config.grid_z,
-        config.bound_rule,
-        config.min_w_t,
-    )
+    g = config.grid()
     return Box(config.baseline.w_a, min(g.w_t), max(g.w_t), min(g.w_e), max(g.w_e))
 
 
 def grid_points(config: SearchConfig) -> list[tuple[int, int, RewardWeights]]:
     """The grid's cells ``(i, j, weights)`` (the points the atlas is compared with)."""
-    g = make_grid(
-        config.baseline,
-        config.sigma_t,
-        config.sigma_e,
-        config.grid_z,
-        config.bound_rule,
-        config.min_w_t,
-    )
+    g = config.grid()
     return list(g.cells)
 
 

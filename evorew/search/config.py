@@ -7,6 +7,7 @@ import dataclasses
 from evorew.pour.config import TaskConfig
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.reward import RewardWeights
+from evorew.search.mutation import Grid, make_grid
 
 RULES = ("reflect", "clip")
 SELECTIONS = ("novelty", "uniform", "elitist")
@@ -184,6 +185,17 @@ class SearchConfig:
         )
         object.__setattr__(self, "grid_z", tuple(float(z) for z in self.grid_z))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+
+    def grid(self) -> Grid:
+        """The structured grid of these settings (baseline, sigmas, z-scores, bound rule)."""
+        return make_grid(
+            self.baseline,
+            self.sigma_t,
+            self.sigma_e,
+            self.grid_z,
+            self.bound_rule,
+            self.min_w_t,
+        )
 
     @property
     def chunk(self) -> int:

@@ -30,7 +30,7 @@ import pandas as pd
 from evorew.reward import RewardWeights
 from evorew.search import novelty as nov
 from evorew.search.config import SearchConfig
-from evorew.search.mutation import make_grid, mutate
+from evorew.search.mutation import mutate
 from evorew.search.store import RunStore
 from evorew.search.table import make_rows
 
@@ -60,14 +60,7 @@ _ID_COLS = ("episode", "seed", "candidate", "source")
 # -- planning ----------------------------------------------------------------------------------
 def plan_grid(config: SearchConfig) -> tuple[list[dict], list[dict], dict]:
     """Rows of the grid, the bound-rule adjustments, and the grid values (for run.json)."""
-    grid = make_grid(
-        config.baseline,
-        config.sigma_t,
-        config.sigma_e,
-        config.grid_z,
-        config.bound_rule,
-        config.min_w_t,
-    )
+    grid = config.grid()
     rows = [
         {
             "candidate": f"grid_t{i}_e{j}_s{k}",
