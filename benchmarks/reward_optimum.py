@@ -21,7 +21,7 @@ credited accuracy <= 0.85 at the fastest pace and >= 0.93 at the slowest; the fi
 grows with pace; for every w_e the optimal stream at w_t = 7 s lasts >= 1.5x that at w_t = 1 s.
 
     python benchmarks/reward_optimum.py [--episodes 20] [--seed 0] [--save raw.npz]
-        [--w-t 1,4,7,30,100] [--w-e 0,0.5,1] [--stops 0.5,0.6]
+        [--w-t 1,4,7,30,100] [--w-e 0,0.5,1] [--stops 0.5,0.6] [--omegas 0.1,0.2,1.4]
     python benchmarks/reward_optimum.py --load raw.npz --w-t 1,10,100   # re-analyse
 """
 
@@ -51,13 +51,20 @@ W_E = (0.0, 0.25, 0.5, 0.75, 1.0)
 
 
 def run(
-    config: TaskConfig, episodes: int, seed: int, threads: int = 1, stops=STOPS
+    config: TaskConfig,
+    episodes: int,
+    seed: int,
+    threads: int = 1,
+    stops=STOPS,
+    omegas=OMEGAS,
+    pre_rate: float = np.inf,
+    back_rate: float = np.inf,
 ) -> dict[str, np.ndarray]:
     """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch.
 
     Returns arrays over the batch: ``omega``, ``stop`` [N]; ``terms`` [T, N, 3]; ``fill``
     (final scale fraction), ``stream`` (s), ``effort`` [N]."""
-    grid = [(w, s) for w in OMEGAS for s in stops]
+    grid = [(w, s) for w in omegas for s in stops]
     n = len(grid) * episodes
     omega = np.repeat([g[0] for g in grid], episodes)
     stop = np.repeat([g[1] for g in grid], episodes)
@@ -71,8 +78,11 @@ def run(
     dt = config.control_dt
     for _ in range(config.episode_steps):
         back |= env.scale_display >= stop
-        ahead = np.where(tilt < PRE_TILT, PRE_TILT, tilt + omega * dt)
-        tilt = np.where(back, REST_TILT, np.minimum(ahead, hi[3]))
+        ahead = np.where(
+            tilt < PRE_TILT, np.minimum(tilt + pre_rate * dt, PRE_TILT), tilt + omega * dt
+        )
+        home = np.maximum(tilt - back_rate * dt, REST_TILT)
+        tilt = np.where(back, home, np.minimum(ahead, hi[3]))
         pose = np.zeros((n, 6))
         pose[:, 3] = tilt
         a = actions.action_from_pose(pose, config)
@@ -127,6 +137,21 @@ def main() -> None:
     ap.add_argument(
         "--stops", default=None, help="comma-separated turn-back rules (default: 0.10-0.95)"
     )
+    ap.add_argument(
+        "--pre-rate",
+        type=float,
+        default=np.inf,
+        help="tip to the pre-tilt at this rate, rad/s (default: at once, the robot's fastest)",
+    )
+    ap.add_argument(
+        "--back-rate",
+        type=float,
+        default=np.inf,
+        help="tip back to rest at this rate, rad/s (default: at once, the robot's fastest)",
+    )
+    ap.add_argument(
+        "--omegas", default=None, help="comma-separated paces, rad/s (default: 0.2-2.5)"
+    )
     args = ap.parse_args()
     config = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     print(f"task {config}")
@@ -137,7 +162,17 @@ def main() -> None:
         print(f"{len(r['omega'])} scripted pours loaded from {args.load}\n")
     else:
         stops = tuple(float(v) for v in args.stops.split(",")) if args.stops else STOPS
-        r = run(config, args.episodes, args.seed, args.threads, stops)
+        omegas = tuple(float(v) for v in args.omegas.split(",")) if args.omegas else OMEGAS
+        r = run(
+            config,
+            args.episodes,
+            args.seed,
+            args.threads,
+            stops,
+            omegas,
+            args.pre_rate,
+            args.back_rate,
+        )
         if args.save:
             np.savez_compressed(args.save, **r)
         print(
@@ -148,7 +183,8 @@ def main() -> None:
     t = (np.arange(config.episode_steps) + 1) * config.control_dt
     print("omega rad/s | best stop | credited mean | fill mean +- sd | stream s | effort E")
     best = {}
-    for w in OMEGAS:
+    omegas = tuple(float(v) for v in np.unique(r["omega"]))
+    for w in omegas:
         by_stop = {s: credit[(r["omega"] == w) & (r["stop"] == s)].mean() for s in stops}
         s = max(by_stop, key=by_stop.get)
         k = (r["omega"] == w) & (r["stop"] == s)
@@ -169,7 +205,7 @@ def main() -> None:
         for wt in w_ts:
             wts = RewardWeights(w_t=wt, w_e=we)
             ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
-            means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in OMEGAS}
+            means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in omegas}
             w_best = max(means, key=means.get)
             k = (r["omega"] == w_best) & (r["stop"] == best[w_best])
             if means[w_best] < -we * still:

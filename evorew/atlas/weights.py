@@ -64,8 +64,9 @@ def sample(
     """[n, 3] weights (w_a, w_t, w_e), one per episode, drawn from ``rng``.
 
     ``gaussian``: the paper's mutation of the baseline (:func:`~evorew.search.mutation.mutate`:
-    ``w = baseline + N(0, sigma^2)`` per weight, the bound rule moving a value back into
-    ``w_t >= min_w_t``, ``w_e >= 0``); ``box``: uniform over ``box``.
+    ``w = baseline + N(0, sigma^2)`` per weight, w_t log-normal with ``t_scale = "log"``, the
+    bound rule moving a value back into ``w_t >= min_w_t``, ``w_e >= 0``); ``box``: uniform
+    over ``box``.
     """
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
@@ -79,6 +80,7 @@ def sample(
                 rng,
                 config.bound_rule,
                 config.min_w_t,
+                t_scale=config.t_scale,
             )
             out[k] = w.as_array()
     elif sampling == "box":

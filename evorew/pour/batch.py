@@ -13,7 +13,7 @@ import dataclasses
 import mujoco
 import numpy as np
 
-from evorew.pour import actions, props, robot, scene
+from evorew.pour import actions, load_cell, props, robot, scene
 from evorew.pour import liquid as liquid_lib
 from evorew.pour import measure as measure_lib
 from evorew.pour.config import TaskConfig
@@ -73,7 +73,9 @@ class BatchEnv:
         self.pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(cfg), n, self.control_dt)
         self.steps = np.zeros(n, dtype=np.int64)
         self.credit = np.zeros(n)
-        self.scale_display = np.zeros(n)
+        self.scale = load_cell.ScaleDisplay(
+            n, self.control_dt, self.config.scale_rate_hz, self.config.scale_filter_s
+        )
         self.container_centre = np.tile(self.geometry.container_centre, (n, 1))
         self.command = actions.initial_command(np.tile(robot.Q_HOME, (n, 1)), cfg)
         self.episode_count = np.zeros(n, dtype=np.int64)
@@ -144,7 +146,7 @@ class BatchEnv:
         self._still[ids] = 0
         self.steps[ids] = 0
         self.credit[ids] = 0.0
-        self.scale_display[ids] = 0.0
+        self.scale.reset(ids, np.array([d.scale_phase for d in draws]))
         self.episode_count[ids] += 1
 
     def episode_params(self, i: int) -> dict:
@@ -265,13 +267,18 @@ class BatchEnv:
             self.container_centre,
         )
         self.credit = m.credit
-        tau_f = self.config.scale_filter_s
-        alpha = 1.0 if tau_f <= 0 else 1.0 - np.exp(-self.control_dt / tau_f)
-        fresh = self.steps == 0
-        self.scale_display = np.where(
-            fresh, 0.0, self.scale_display + alpha * (m.fraction - self.scale_display)
-        )
+        stepped = self.steps > self.scale.steps  # not a measurement after a reset
+        if stepped.all():
+            self.scale.update(m.fraction)
+        elif stepped.any():
+            raise RuntimeError("BatchEnv: its simulations and their scales fell out of step")
         return m
+
+    @property
+    def scale_display(self) -> np.ndarray:
+        """[N] the scale's display (mass / target mass, ``evorew.pour.load_cell``): what the
+        policy observes."""
+        return self.scale.display
 
     def fill_left(self) -> np.ndarray:
         """[N] share of this episode's liquid still in the glass (privileged: scripts and tests
@@ -307,6 +314,7 @@ class EpisodeDraw:
     viscosity: float
     container_dx: float
     container_dy: float
+    scale_phase: float = 0.0
 
 
 def _draw_episode(rng: np.random.Generator, cfg: TaskConfig) -> EpisodeDraw:
@@ -321,6 +329,7 @@ def _draw_episode(rng: np.random.Generator, cfg: TaskConfig) -> EpisodeDraw:
         viscosity=float(np.exp(rng.uniform(lo, hi))),
         container_dx=cfg.container_jitter * u[1],
         container_dy=cfg.container_jitter * u[2],
+        scale_phase=float(rng.uniform(0.0, 1.0 / cfg.scale_rate_hz)) if cfg.scale_rate_hz else 0.0,
     )
 
 

@@ -68,11 +68,24 @@ class TaskConfig:
     """Per-episode kinematic viscosity, log-uniform in this range, m^2/s (50-200 cSt)."""
     container_jitter: float = 0.02
     """Half-range of the container's per-episode displacement in x and y, m (uniform)."""
+    scale_rate_hz: float = 0.0
+    """Output rate of the scale's load-cell ADC, conversions per second (0: a continuous
+    reading, smoothed by ``scale_filter_s``). A kitchen scale's HX711 runs at 10 samples/s
+    (its RATE pin low; Avia Semiconductor, *HX711 24-bit ADC for weigh scales*, datasheet:
+    output data rate 10 SPS): each conversion integrates the load over its 0.1 s period (a
+    sigma-delta converter averages over its conversion time) and the display holds it until
+    the next (``evorew.pour.load_cell``). The conversions run on the scale's own clock: with
+    ``randomise`` every episode draws their phase against the control steps, so a reading is
+    0-0.1 s old when the policy sees it. 10 is the more faithful scale; the default stays 0
+    until the task is next revised, since the shipped baseline, the zoo and the stored speed
+    reference were made with the 0.1 s filter (BENCHMARKS.md, "Session 6")."""
     scale_filter_s: float = 0.1
-    """Time constant of the scale display's first-order low-pass filter, s: a kitchen scale's
-    load-cell ADC (HX711 at 10 samples/s) shows a reading averaged over about 0.1 s; the
-    impact transients of the first drops still show. The policy observes the filtered
-    reading; the accuracy term reads the scale's force itself."""
+    """Time constant of the first-order low-pass filter on the scale's display, s (0: none).
+    With ``scale_rate_hz`` 0 it stands for the ADC's averaging (a kitchen scale's HX711 at 10
+    samples/s shows a reading averaged over about 0.1 s; the impact transients of the first
+    drops still show); with the conversions modelled, it is a firmware's extra smoothing on top
+    (0 for none). The policy observes the display; the accuracy term reads the scale's force
+    itself."""
     control_hz: float = 25.0
     """Control rate; the policy acts once per control step. 25 Hz learns the controlled pour
     where 50 Hz did not (per-step exploration noise at 50 Hz jitters the glass and the
@@ -239,6 +252,11 @@ class TaskConfig:
             f"container_jitter must be in [0, 0.05] m, got {self.container_jitter}",
         )
         need(self.scale_filter_s >= 0, "scale_filter_s must be >= 0 (0: no filter)")
+        need(
+            self.scale_rate_hz == 0 or 1.0 <= self.scale_rate_hz <= 1000.0,
+            f"scale_rate_hz must be 0 (a continuous reading) or in [1, 1000] conversions per "
+            f"second, got {self.scale_rate_hz}",
+        )
         object.__setattr__(self, "container_offset", tuple(float(v) for v in self.container_offset))
 
     @property

@@ -9,8 +9,9 @@ models the liquid *in the glass* as a volume and lets the particles take over on
 * **Free surface, sloshing.** The glass holds a volume ``V`` whose surface is a plane. Its
   normal is not the effective gravity's at once: the surface's slope ``s`` (world horizontal,
   the tangent of its tilt from level) is the first sloshing mode of the liquid, a damped
-  oscillator driven by the horizontal acceleration ``a_h`` of the liquid's surface centre
-  (which includes the tilting glass's rotation about the wrist):
+  oscillator driven by the horizontal acceleration ``a_h`` of the glass at the liquid's
+  surface centre (a point fixed in the glass, so the tilting glass's rotation about the wrist
+  counts and the level dropping as liquid leaves does not):
 
       s'' + 2 zeta omega s' + omega^2 s = omega^2 a_h / g,
 
@@ -273,8 +274,9 @@ class LiquidState:
       active: [N, P] bool, spheres that have left the glass (physical bodies).
       prev_pos, vel, acc: [N, 3] the glass centre's last position, velocity and filtered
         acceleration (finite differences at the control rate).
-      surf_pos, surf_vel: [N, 3] the liquid surface centre's last position and velocity (the
-        point whose acceleration drives the slosh).
+      prev_mat: [N, 3, 3] the glass's last orientation.
+      surf_vel: [N, 3] the last velocity of the glass-fixed point at the liquid surface's centre
+        (the equivalent pendulum's hinge, whose acceleration drives the slosh).
       slope, slope_rate: [N, 2] the sloshing surface's world-horizontal slope (dz/dx, dz/dy
         of its normal's tilt, as ``n ~ (slope, 1)``) and its rate, 1/s.
       rate: [N] the last outflow rate, m^3/s.
@@ -288,7 +290,7 @@ class LiquidState:
     prev_pos: np.ndarray
     vel: np.ndarray
     acc: np.ndarray
-    surf_pos: np.ndarray
+    prev_mat: np.ndarray
     surf_vel: np.ndarray
     slope: np.ndarray
     slope_rate: np.ndarray
@@ -306,7 +308,7 @@ class LiquidState:
             z(3),
             z(3),
             z(3),
-            z(3),
+            np.tile(np.eye(3), (n, 1, 1)),
             z(3),
             z(2),
             z(2),
@@ -366,7 +368,7 @@ class Pourer:
         s.vel[ids] = 0.0
         s.acc[ids] = 0.0
         mat = np.tile(np.eye(3), (k, 1, 1)) if glass_mat is None else glass_mat
-        s.surf_pos[ids] = self._surface_point(glass_pos, mat, s.volume[ids])
+        s.prev_mat[ids] = mat
         s.surf_vel[ids] = 0.0
         s.slope[ids] = 0.0
         s.slope_rate[ids] = 0.0
@@ -378,6 +380,19 @@ class Pourer:
         m = self.model
         along = m.depth(volume) - m.half_height
         return glass_pos + glass_mat[:, :, 2] * along[:, None]
+
+    def hinge_velocity(self, glass_pos, glass_mat, prev_pos, prev_mat) -> np.ndarray:
+        """[N, 3] velocity over the last control step of the glass-fixed point at the liquid
+        surface's centre. The point is fixed in the glass for the difference: the tank's motion
+        drives the slosh (the pendulum model's forcing is the container's acceleration), not the
+        hinge sliding down the glass as the level drops. (Differencing the moving point fed the
+        outflow back into the forcing: a surge lowered the level, the sliding hinge read as an
+        acceleration and drove a larger surge; with water's light damping the slosh grew
+        without bound in a 0.05 rad/s pour; BENCHMARKS.md, "Session 6".)"""
+        volume = self.state.volume
+        now = self._surface_point(glass_pos, glass_mat, volume)
+        before = self._surface_point(prev_pos, prev_mat, volume)
+        return (now - before) / self.dt
 
     def ghost_positions(self, glass_pos: np.ndarray, glass_mat: np.ndarray) -> np.ndarray:
         """[N, P, 3] world positions for every sphere as if it were in the glass: the inactive
@@ -415,13 +430,14 @@ class Pourer:
         vel = (glass_pos - s.prev_pos) / dt
         acc = (vel - s.vel) / dt
         s.acc += (acc - s.acc) * min(1.0, dt / ACCEL_FILTER)
-        s.vel, s.prev_pos = vel, glass_pos.copy()
+        hinge_vel = self.hinge_velocity(glass_pos, glass_mat, s.prev_pos, s.prev_mat)
+        s.vel, s.prev_pos, s.prev_mat = vel, glass_pos.copy(), glass_mat.copy()
         g_eff = GRAVITY - s.acc
         g_mag = np.linalg.norm(g_eff, axis=-1)
         floor = MIN_GRAVITY_SHARE * np.linalg.norm(GRAVITY)
         g_eff = np.where((g_mag < floor)[:, None], GRAVITY, g_eff)
         g_mag = np.maximum(g_mag, floor)
-        self._slosh(glass_pos, glass_mat, g_mag)
+        self._slosh(hinge_vel, g_mag)
         up_world = self.surface_normal(g_eff)
         up = np.einsum("nji,nj->ni", glass_mat, up_world)
         rate, head = m.outflow(up, g_mag, s.volume, s.discharge)
@@ -443,13 +459,12 @@ class Pourer:
             particle_pos,
         )
 
-    def _slosh(self, glass_pos, glass_mat, g_mag) -> None:
-        """Advance the first sloshing mode by one control step (module docstring)."""
+    def _slosh(self, hinge_vel, g_mag) -> None:
+        """Advance the first sloshing mode by one control step (module docstring), driven by
+        the hinge's acceleration (``hinge_vel`` [N, 3], this step's velocity)."""
         m, s, dt = self.model, self.state, self.dt
-        point = self._surface_point(glass_pos, glass_mat, s.volume)
-        v = (point - s.surf_pos) / dt
-        a_h = (v - s.surf_vel)[:, :2] / dt
-        s.surf_pos, s.surf_vel = point, v
+        a_h = (hinge_vel - s.surf_vel)[:, :2] / dt
+        s.surf_vel = hinge_vel
         if not m.slosh:
             return
         eq = a_h / g_mag[:, None]

@@ -52,15 +52,21 @@ def normal_pdf(x: np.ndarray, mu: float, sigma: float) -> np.ndarray:
 
 
 def gaussian_sampling_figure(
-    baseline: Mapping[str, float], sigma: Mapping[str, float], chosen: Mapping[str, Sequence[float]]
+    baseline: Mapping[str, float],
+    sigma: Mapping[str, float],
+    chosen: Mapping[str, Sequence[float]],
+    log: Sequence[str] = (),
 ) -> Figure:
     """One panel per mutated weight: the density of N(w_i, sigma_i) with the grid values drawn
     from it marked (vertical lines and dots on the curve) and the baseline dashed.
 
     Args:
       baseline: {weight name: baseline value w_i}.
-      sigma: {weight name: standard deviation sigma_i > 0}, same units as the weight.
+      sigma: {weight name: standard deviation sigma_i > 0}, same units as the weight (for a
+        weight in ``log``, of its natural log).
       chosen: {weight name: grid values}; one panel per key, in order.
+      log: the weights mutated on a log scale (``SearchConfig.t_scale = "log"``): their panel
+        has a log axis and the density of log w, N(log w_i, sigma_i).
     """
     names = list(chosen)
     if not names:
@@ -75,17 +81,26 @@ def gaussian_sampling_figure(
     for ax, n in zip(axes, names, strict=True):
         mu, s = float(baseline[n]), float(sigma[n])
         vals = np.asarray(chosen[n], dtype=float)
-        lo, hi = min(mu - 3.5 * s, vals.min()), max(mu + 3.5 * s, vals.max())
-        x = np.linspace(lo, hi, 400)
-        pdf = lambda v, mu=mu, s=s: normal_pdf(v, mu, s)  # noqa: E731
-        ax.plot(x, pdf(x), color="k", lw=1.5, label=f"N({mu:g}, {s:g}²)")
+        if n in log:
+            lo = min(np.log(mu) - 3.5 * s, np.log(vals.min()))
+            hi = max(np.log(mu) + 3.5 * s, np.log(vals.max()))
+            x = np.exp(np.linspace(lo, hi, 400))
+            pdf = lambda v, mu=mu, s=s: normal_pdf(np.log(v), np.log(mu), s)  # noqa: E731
+            ax.set_xscale("log")
+            label = f"log {n} ~ N(log {mu:g}, {s:g}²)"
+        else:
+            lo, hi = min(mu - 3.5 * s, vals.min()), max(mu + 3.5 * s, vals.max())
+            x = np.linspace(lo, hi, 400)
+            pdf = lambda v, mu=mu, s=s: normal_pdf(v, mu, s)  # noqa: E731
+            label = f"N({mu:g}, {s:g}²)"
+        ax.plot(x, pdf(x), color="k", lw=1.5, label=label)
         ax.fill_between(x, pdf(x), color="0.85")
         ax.vlines(vals, 0, pdf(vals), colors="tab:orange", lw=1.2)
         ax.plot(vals, pdf(vals), "o", color="tab:orange", label="grid values")
         ax.axvline(mu, color="k", ls="--", lw=1, label="baseline")
-        ax.set_xlabel(n)
-        ax.set_ylabel("density")
-        ax.set_title(f"{n}: sigma = {s:g}")
+        ax.set_xlabel(f"{n} (log scale)" if n in log else n)
+        ax.set_ylabel(f"density of log {n}" if n in log else "density")
+        ax.set_title(f"log {n}: sigma = {s:g}" if n in log else f"{n}: sigma = {s:g}")
         ax.legend(fontsize=7)
     return fig
 

@@ -156,9 +156,10 @@ def speed_reference(run: RunData) -> str:
     )
 
 
-def sampling_inputs(run: RunData) -> tuple[dict, dict, dict] | None:
-    """(baseline, sigma, chosen grid values) of the mutated weights from run.json's config
-    (``baseline``, ``sigma_t``, ``sigma_e``) and the grid candidates; None if not a grid."""
+def sampling_inputs(run: RunData) -> tuple[dict, dict, dict, tuple[str, ...]] | None:
+    """(baseline, sigma, chosen grid values, the weights mutated on a log scale) of the mutated
+    weights from run.json's config (``baseline``, ``sigma_t``, ``sigma_e``, ``t_scale``) and
+    the grid candidates; None if not a grid."""
     cfg = run.config.get("config", {})
     base, cands = cfg.get("baseline"), run.candidates
     if not isinstance(base, dict) or "sigma_t" not in cfg or "sigma_e" not in cfg:
@@ -169,7 +170,8 @@ def sampling_inputs(run: RunData) -> tuple[dict, dict, dict] | None:
     sigma = {"w_t": float(cfg["sigma_t"]), "w_e": float(cfg["sigma_e"])}
     names = [n for n in ("w_t", "w_e") if sigma[n] > 0]
     chosen = {n: sorted(on_grid[n].astype(float).unique()) for n in names}
-    return {n: float(base[n]) for n in names}, {n: sigma[n] for n in names}, chosen
+    log = ("w_t",) if cfg.get("t_scale") == "log" and "w_t" in names else ()
+    return {n: float(base[n]) for n in names}, {n: sigma[n] for n in names}, chosen, log
 
 
 def _image_md(path: Path, alt: str) -> str:

@@ -7,7 +7,7 @@ import dataclasses
 from evorew.pour.config import TaskConfig
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.reward import RewardWeights
-from evorew.search.mutation import Grid, make_grid
+from evorew.search.mutation import T_SCALES, Grid, make_grid
 
 RULES = ("reflect", "clip")
 SELECTIONS = ("novelty", "uniform", "elitist")
@@ -56,7 +56,11 @@ class SearchConfig:
     baseline: RewardWeights = RewardWeights()
     """Baseline reward weights; w_a stays fixed, w_t and w_e are mutated."""
     sigma_t: float = 1.5
-    """Standard deviation of the w_t mutation, seconds."""
+    """Standard deviation of the w_t mutation: seconds (``t_scale = "additive"``) or natural-log
+    units (``"log"``: 1.15 spreads the 5 x 5 grid's w_t over 1/10 to 10 x the baseline)."""
+    t_scale: str = "additive"
+    """How w_t is mutated: ``additive``, the paper's ``w_t + N(0, sigma_t^2)``, or ``log``,
+    ``w_t * exp(N(0, sigma_t^2))``, Gaussian noise on log w_t (``evorew.search.mutation``)."""
     sigma_e: float = 0.25
     """Standard deviation of the w_e mutation."""
     grid_z: tuple[float, ...] = (-2.0, -1.0, 0.0, 1.0, 2.0)
@@ -152,6 +156,10 @@ class SearchConfig:
             self.bound_rule in RULES, f"bound_rule must be one of {RULES}, got {self.bound_rule!r}"
         )
         need(self.min_w_t > 0, "min_w_t must be > 0")
+        need(
+            self.t_scale in T_SCALES,
+            f"t_scale must be one of {T_SCALES}, got {self.t_scale!r}",
+        )
         need(len(self.seeds) >= 1, "seeds needs at least one seed")
         need(len(set(self.seeds)) == len(self.seeds), f"seeds has duplicates: {self.seeds}")
         need(self.eval_episodes >= 1, "eval_episodes must be >= 1")
@@ -195,6 +203,7 @@ class SearchConfig:
             self.grid_z,
             self.bound_rule,
             self.min_w_t,
+            self.t_scale,
         )
 
     @property

@@ -7,6 +7,15 @@ The structured grid places, per mutated weight, values at chosen z-scores of tha
 (``w = baseline + z * sigma``; default z = (-2, -1, 0, 1, 2): the baseline plus two values below
 and two above), and takes the Cartesian product: 5 x 5 = 25 configurations.
 
+The time constant may instead be mutated on a log scale (``t_scale = "log"``):
+``w_t' = w_t * exp(eps_t)``, Gaussian noise on ``log w_t`` with ``sigma_t`` in natural-log
+units, and grid values ``baseline * exp(z * sigma_t)``. ``w_t`` is a time scale, and what it
+does to the reward's optimum depends on its ratio to the task's durations, not its
+difference: on the pouring task the return-optimal pour moves between w_t of about 1 s and
+15-100 s (BENCHMARKS.md, "Session 6"), a range an additive Gaussian around a few seconds does
+not reach without crossing zero. The log-normal is the usual mutation of a scale parameter
+(Schwefel's log-normal step-size rule in evolution strategies). ``w_e`` stays additive.
+
 Validity: ``w_t >= min_w_t > 0`` and ``w_e >= 0``. A value below its bound ``lo`` is moved back
 by a rule: ``reflect`` mirrors it at the bound (``2 * lo - w``, keeping the distance from the
 bound, so the spread of the mutation is kept) and ``clip`` sets it to ``lo``. Every such move
@@ -25,6 +34,14 @@ import numpy as np
 from evorew.reward import RewardWeights
 
 RULES = ("reflect", "clip")
+#: How w_t is mutated: ``additive`` (the paper's ``w + N(0, sigma^2)``) or ``log``
+#: (``w * exp(N(0, sigma^2))``).
+T_SCALES = ("additive", "log")
+
+
+def _check_scale(t_scale: str) -> None:
+    if t_scale not in T_SCALES:
+        raise ValueError(f"t_scale must be one of {T_SCALES}, got {t_scale!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,12 +106,20 @@ def apply_bound(
 
 
 def grid_values(
-    baseline: float, sigma: float, z: Sequence[float], lo: float, rule: str, weight: str
+    baseline: float,
+    sigma: float,
+    z: Sequence[float],
+    lo: float,
+    rule: str,
+    weight: str,
+    log: bool = False,
 ) -> tuple[tuple[float, ...], tuple[Adjustment, ...]]:
-    """``baseline + z_k * sigma`` for every z-score, with the bound rule applied."""
+    """``baseline + z_k * sigma`` (``log``: ``baseline * exp(z_k * sigma)``) for every z-score,
+    with the bound rule applied."""
     values, adjustments = [], []
     for zk in z:
-        v, adj = apply_bound(baseline + float(zk) * sigma, lo, rule, weight, f"grid z={zk}")
+        raw = baseline * np.exp(float(zk) * sigma) if log else baseline + float(zk) * sigma
+        v, adj = apply_bound(raw, lo, rule, weight, f"grid z={zk}")
         values.append(v)
         if adj is not None:
             adjustments.append(adj)
@@ -108,9 +133,12 @@ def make_grid(
     z: Sequence[float],
     rule: str = "reflect",
     min_w_t: float = 0.1,
+    t_scale: str = "additive",
 ) -> Grid:
-    """The structured ``len(z) x len(z)`` grid around ``baseline`` (w_a fixed)."""
-    wt, adj_t = grid_values(baseline.w_t, sigma_t, z, min_w_t, rule, "w_t")
+    """The structured ``len(z) x len(z)`` grid around ``baseline`` (w_a fixed; ``t_scale``:
+    how w_t is spread, see the module docstring)."""
+    _check_scale(t_scale)
+    wt, adj_t = grid_values(baseline.w_t, sigma_t, z, min_w_t, rule, "w_t", log=t_scale == "log")
     we, adj_e = grid_values(baseline.w_e, sigma_e, z, 0.0, rule, "w_e")
     cells = tuple(
         (i, j, RewardWeights(baseline.w_a, t, e))
@@ -127,11 +155,15 @@ def mutate(
     rule: str = "reflect",
     min_w_t: float = 0.1,
     where: str = "",
+    t_scale: str = "additive",
 ) -> tuple[RewardWeights, tuple[Adjustment, ...]]:
     """Random Gaussian mutation of ``weights``: draws ``eps_t, eps_e`` (in that order) from
-    ``rng`` and applies the bound rule; ``w_a`` is kept."""
+    ``rng`` and applies the bound rule; ``w_a`` is kept. ``t_scale = "log"`` multiplies w_t by
+    ``exp(eps_t)`` instead of adding it."""
+    _check_scale(t_scale)
     eps = rng.normal(0.0, 1.0, size=2) * np.array([sigma_t, sigma_e])
-    t, adj_t = apply_bound(weights.w_t + eps[0], min_w_t, rule, "w_t", where)
+    raw_t = weights.w_t * np.exp(eps[0]) if t_scale == "log" else weights.w_t + eps[0]
+    t, adj_t = apply_bound(raw_t, min_w_t, rule, "w_t", where)
     e, adj_e = apply_bound(weights.w_e + eps[1], 0.0, rule, "w_e", where)
     adjustments = tuple(a for a in (adj_t, adj_e) if a is not None)
     return RewardWeights(weights.w_a, t, e), adjustments

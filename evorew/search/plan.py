@@ -118,7 +118,7 @@ def plan_generation(
     with generation < g (``feats``: candidate id -> feature vector of each done one)."""
     rng = np.random.default_rng([config.seed, g])
     base = config.baseline
-    kw = dict(rule=config.bound_rule, min_w_t=config.min_w_t)
+    kw = dict(rule=config.bound_rule, min_w_t=config.min_w_t, t_scale=config.t_scale)
     rows, adjustments = [], []
     done = table[(table["status"] == "done") & (table["generation"] < g)]
     if g > 0 and len(done):

@@ -88,6 +88,27 @@ def test_an_abrupt_tilt_surges_liquid_over_the_lip():
     assert fast > slow + 0.01, "the abrupt tilt and stop slosh liquid over the lip"
 
 
+def test_the_outflow_does_not_drive_the_slosh():
+    """A slow, steady pour of water (the lightest damping): the surface stays near level. The
+    slosh is driven by the glass's motion; when it read the hinge sliding down the glass as
+    the level dropped, each surge drove a larger one and the slope grew past 1."""
+    cfg = TaskConfig(randomise=False, viscosity=1e-6, discharge_coefficient=0.6)
+    env = BatchEnv(1, seed=0, config=cfg, autoreset=False)
+    tilt, slope, poured = 0.0, [], []
+    for _ in range(cfg.episode_steps):
+        tilt = min(tilt + 0.5 * cfg.control_dt, 1.0) if tilt < 1.0 else tilt + 0.05 * cfg.control_dt
+        pose = np.zeros((1, 6))
+        pose[0, 3] = tilt
+        env.step(actions.action_from_pose(pose, cfg))
+        slope.append(np.abs(env.pourer.state.slope[0]).max())
+        poured.append(1 - env.fill_left()[0])
+    slope, poured = np.array(slope), np.array(poured)
+    assert poured[-1] > 0.2, "it poured"
+    assert slope[poured > 0.01].max() < 0.15
+    # tilting 0.05 rad/s meters the liquid: no step of the pour empties 10 % of the glass
+    assert np.diff(poured).max() < 0.1
+
+
 def test_episodes_draw_their_liquid_and_container_from_their_own_seed():
     env = BatchEnv(6, seed=11, config=CFG, autoreset=False)
     p = [env.episode_params(i) for i in range(6)]

@@ -32,6 +32,19 @@ def test_gaussian_sampling_panels_and_marks(tmp_path):
         figures.gaussian_sampling_figure({}, {}, {"w_e": [1.0]})
 
 
+def test_a_log_scale_weight_gets_a_log_axis_and_the_density_of_its_log():
+    vals = [1.0, 10**-0.5 * 10, 10.0, 10**1.5, 100.0]
+    s = np.log(10) / 2
+    fig = figures.gaussian_sampling_figure({"w_t": 10.0}, {"w_t": s}, {"w_t": vals}, log=("w_t",))
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "log" and ax.get_xlabel() == "w_t (log scale)"
+    marks = [ln for ln in ax.get_lines() if ln.get_label() == "grid values"][0]
+    np.testing.assert_allclose(marks.get_xdata(), vals)
+    expect = figures.normal_pdf(np.log(vals), np.log(10.0), s)
+    np.testing.assert_allclose(marks.get_ydata(), expect)
+    assert expect[0] == pytest.approx(expect[-1])  # symmetric in log w_t
+
+
 def test_normal_pdf_exact():
     assert figures.normal_pdf(np.array([2.0]), 2.0, 0.5)[0] == pytest.approx(
         1 / (0.5 * np.sqrt(2 * np.pi))

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 import base64
+import json
 import re
 
 import pandas as pd
 import pytest
 
 from evorew.record import cli, viewer
-from evorew.record.report import class_counts, pour_speed_table, write_report
+from evorew.record.report import class_counts, pour_speed_table, sampling_inputs, write_report
+from evorew.record.run_data import load_run
 from tests.record.fake_run import make_run
 
 
@@ -98,3 +100,14 @@ def test_commands_report_bad_run(tmp_path, capsys):
     run = make_run(tmp_path, n_episodes=1, T=20, P=2)
     args = _parser().parse_args(["report", str(run), "--max-skills", "0"])
     assert args.func(args) == 0 and "report.md" in capsys.readouterr().out
+
+
+def test_the_sampling_figure_follows_the_runs_time_scale(tmp_path):
+    """A run whose w_t was mutated on a log scale draws w_t's density on a log axis."""
+    run = make_run(tmp_path, n_episodes=1, T=20, P=4)
+    assert sampling_inputs(load_run(run))[3] == ()
+    meta = json.loads((run / "run.json").read_text())
+    meta["config"]["t_scale"] = "log"
+    (run / "run.json").write_text(json.dumps(meta))
+    base, sigma, chosen, log = sampling_inputs(load_run(run))
+    assert log == ("w_t",) and base["w_t"] == 4.0 and sigma["w_t"] == 2.0

@@ -62,6 +62,7 @@ def test_unknown_key_names_key_and_suggests():
         ("ppo.normalize_obs=1", "ppo.normalize_obs must be true or false"),
         ("budget=3", "section 'budget.' must be a table"),
         ("selection=best", "selection must be one of"),
+        ("t_scale=linear", "t_scale must be one of"),
         ("ppo.lr=-1", "invalid PPOConfig in section 'ppo.'"),
     ],
 )

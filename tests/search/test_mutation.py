@@ -21,6 +21,31 @@ def test_grid_values_are_baseline_plus_z_sigma():
         assert (w.w_a, w.w_t, w.w_e) == (10.0, g.w_t[i], g.w_e[j])  # w_a fixed
 
 
+def test_a_log_scale_grid_multiplies_the_baseline_by_exp_z_sigma():
+    base = RewardWeights(10.0, 10.0, 0.5)
+    z = (-2.0, -1.0, 0.0, 1.0, 2.0)
+    g = make_grid(base, sigma_t=np.log(10) / 2, sigma_e=0.2, z=z, t_scale="log")
+    assert g.w_t == pytest.approx((1.0, 10**0.5, 10.0, 10**1.5, 100.0))
+    assert g.w_e == tuple(0.5 + zk * 0.2 for zk in z)  # w_e stays additive
+    assert g.adjustments == ()  # a log-normal w_t never crosses zero
+    with pytest.raises(ValueError, match="t_scale"):
+        make_grid(base, 1.0, 0.2, z, t_scale="linear")
+
+
+def test_a_log_scale_mutation_draws_the_same_noise_and_multiplies():
+    w = RewardWeights(10.0, 4.0, 0.5)
+    add, _ = mutate(w, 0.5, 0.1, np.random.default_rng(7))
+    mul, _ = mutate(w, 0.5, 0.1, np.random.default_rng(7), t_scale="log")
+    eps = np.random.default_rng(7).normal(0.0, 1.0, 2) * [0.5, 0.1]
+    assert add.w_t == pytest.approx(4.0 + eps[0]) and mul.w_t == pytest.approx(4.0 * np.exp(eps[0]))
+    assert add.w_e == mul.w_e == pytest.approx(0.5 + eps[1])
+    draws = [
+        mutate(w, 1.0, 0.1, np.random.default_rng(k), t_scale="log")[0].w_t for k in range(400)
+    ]
+    assert min(draws) > 0
+    assert np.median(np.log(draws)) == pytest.approx(np.log(4.0), abs=0.15)
+
+
 def test_grid_reflects_and_reports_out_of_range_values():
     g = make_grid(
         RewardWeights(10.0, 1.0, 0.1),
