@@ -80,10 +80,13 @@ def core_timings(cfg: PPOConfig, p: int, d: int, a: int, reps: int = 20) -> tupl
     act, update = make_act(cfg), make_update(cfg)
     obs = np.random.default_rng(0).normal(size=(p, e, d)).astype(np.float32)
     keys = exploration_init(range(p), e, a)
-    jax.block_until_ready(act(states.params, states.obs_stats, obs, keys))
+    c_obs = np.zeros((p, e, 0), np.float32)
+    jax.block_until_ready(
+        act(states.params, states.obs_stats, states.critic_stats, obs, c_obs, keys)
+    )
     t0 = time.perf_counter()
     for _ in range(reps):
-        out = act(states.params, states.obs_stats, obs, keys)
+        out = act(states.params, states.obs_stats, states.critic_stats, obs, c_obs, keys)
         np.asarray(out[0])
     act_us = (time.perf_counter() - t0) / reps * 1e6
     z = np.zeros
@@ -96,6 +99,9 @@ def core_timings(cfg: PPOConfig, p: int, d: int, a: int, reps: int = 20) -> tupl
         z((p, t, e, 3), np.float32),
         z((p, t, e), bool),
         z((p, e, d), np.float32),
+        z((p, t, e, 0), np.float32),
+        z((p, t, e, 0), np.float32),
+        z((p, e, 0), np.float32),
     )
     w = jnp.tile(jnp.array([1.0, 4.0, 0.5]), (p, 1))
     jax.block_until_ready(update(states, ro, w))
@@ -131,6 +137,9 @@ def _members(cfg: PPOConfig, p: int, d: int, a: int) -> tuple:
                 np.abs(r.normal(size=(t, e, 3))).astype(f32),
                 r.random((t, e)) < 0.02,
                 r.normal(size=(e, d)).astype(f32),
+                np.zeros((t, e, 0), f32),
+                np.zeros((t, e, 0), f32),
+                np.zeros((e, 0), f32),
             )
         )
     w = np.tile(np.array([1.0, 4.0, 0.5], np.float32), (p, 1))
@@ -151,7 +160,9 @@ def population_ways(cfg: PPOConfig) -> dict[str, tuple[Callable, Callable]]:
 
     def batched(act_p, upd_p):
         def act(states, obs, explore):
-            return [np.asarray(x) for x in act_p(states.params, states.obs_stats, obs, explore)[:5]]
+            c = np.zeros((*obs.shape[:-1], 0), np.float32)
+            out = act_p(states.params, states.obs_stats, states.critic_stats, obs, c, explore)
+            return [np.asarray(x) for x in out[:5]]
 
         def update(states, ros, w):
             return jax.block_until_ready(upd_p(states, ros, w)[0])
@@ -161,7 +172,11 @@ def population_ways(cfg: PPOConfig) -> dict[str, tuple[Callable, Callable]]:
     act1, upd1 = jax.jit(act_one), jax.jit(upd_one)
 
     def loop_act(states, obs, explore):
-        outs = [act1(s.params, s.obs_stats, o, x) for s, o, x in zip(states, obs, explore)]
+        c = np.zeros((obs.shape[1], 0), np.float32)
+        outs = [
+            act1(s.params, s.obs_stats, s.critic_stats, o, c, x)
+            for s, o, x in zip(states, obs, explore)
+        ]
         return [[np.asarray(x) for x in out[:5]] for out in outs]
 
     def loop_update(states, ros, w):

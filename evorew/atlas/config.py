@@ -83,6 +83,11 @@ class AtlasConfig:
                 f"the atlas trains with the real PPO backend; backend = {self.search.backend!r}"
                 " is not supported (remove the backend key)"
             )
+        if self.search.ppo.privileged_critic:
+            raise ValueError(
+                "the atlas's critic sees the observation and the weights only; "
+                "ppo.privileged_critic = true is not supported by `evorew atlas` (remove it)"
+            )
 
 
 def split(data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:

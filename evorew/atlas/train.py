@@ -197,7 +197,8 @@ def train_atlas(
                 s = np.ones(w.shape[:2])
             w_eff = scale_lib.scaled_weights(w, s)[None]
             last = norm(states.obs_stats, obs.reshape(1, e, d))
-            states, m = update(states, batch.rollout(last), jnp.asarray(w_eff))
+            no_critic_state = np.zeros((1, e, 0), np.float32)  # AtlasConfig refuses one
+            states, m = update(states, batch.rollout(last, no_critic_state), jnp.asarray(w_eff))
             if (ceiling := ppo.log_std_ceiling(u)) is not None:
                 states = cap_log_std(states, ceiling)
             m = jax.tree.map(np.asarray, m)

@@ -280,6 +280,45 @@ class BatchEnv:
         policy observes."""
         return self.scale.display
 
+    @property
+    def critic_dim(self) -> int:
+        """Size of :meth:`critic_state` (:data:`CRITIC_STATE`)."""
+        return len(CRITIC_STATE)
+
+    def critic_state(self) -> np.ndarray:
+        """[N, len(CRITIC_STATE)] the state an asymmetric critic may see and the policy does not
+        (``PPOConfig.privileged_critic``), in :data:`CRITIC_STATE` order: the share of the
+        episode's liquid still in the glass, the accuracy credited so far, the shares of the
+        particles released and settled in the container, the drawn liquid (its mass over the
+        target, discharge coefficient, log10 viscosity), the container's drawn shift (/ 2 cm),
+        the slosh (surface slope and its rate, ``evorew.pour.liquid``) and the outflow (share of
+        the liquid per second). Read after :meth:`reset` or :meth:`step`, it describes the
+        simulations as the returned observations do (after any automatic reset)."""
+        s, cfg = self.pourer.state, self.config
+        p = cfg.n_particles
+        shift = (self.container_centre - self.geometry.container_centre)[:, :2] / 0.02
+        return np.concatenate(
+            [
+                np.stack(
+                    [
+                        s.volume / s.volume0,
+                        self.credit,
+                        s.active.sum(-1) / p,
+                        self.frozen_in.sum(-1) / p,
+                        s.volume0 * liquid_lib.DENSITY / cfg.target_mass,
+                        s.discharge,
+                        np.log10(s.viscosity),
+                    ],
+                    axis=-1,
+                ),
+                shift,
+                s.slope,
+                s.slope_rate,
+                (s.rate / s.volume0)[:, None],
+            ],
+            axis=-1,
+        ).astype(np.float32)
+
     def fill_left(self) -> np.ndarray:
         """[N] share of this episode's liquid still in the glass (privileged: scripts and tests
         may read it, the policy does not observe it)."""
@@ -301,6 +340,25 @@ class BatchEnv:
             self.config,
             self.geometry,
         )
+
+
+#: The columns of :meth:`BatchEnv.critic_state`.
+CRITIC_STATE = (
+    "fill_left",
+    "credit",
+    "released",
+    "settled_in",
+    "liquid_over_target",
+    "discharge",
+    "log10_viscosity",
+    "container_dx",
+    "container_dy",
+    "slope_x",
+    "slope_y",
+    "slope_rate_x",
+    "slope_rate_y",
+    "outflow",
+)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -26,6 +26,11 @@ class VecEnv(Protocol):
     [N, act_dim])`` returns ``(obs [N, obs_dim], terms [N, 3], done [N], info)`` and resets
     finished simulations itself; ``info`` may hold ``poured_fraction``, ``spilled_fraction`` and
     ``diverged`` [N].
+
+    An env may also offer a critic-only state for an asymmetric critic
+    (``PPOConfig.privileged_critic``): ``critic_dim`` (C) and ``critic_state()``, the [N, C]
+    state of the simulations as they stand (after ``reset``, or after ``step`` and its
+    resets), which only the learner's value function sees.
     """
 
     num_envs: int
@@ -36,6 +41,32 @@ class VecEnv(Protocol):
     def reset(self, seed: int | np.ndarray) -> np.ndarray: ...
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict]: ...
+
+
+def critic_dim(env: Any, privileged: bool) -> int:
+    """The size C of ``env``'s critic-only state the learner uses: 0 unless ``privileged``
+    (``PPOConfig.privileged_critic``), which needs an env that offers one."""
+    if not privileged:
+        return 0
+    if not hasattr(env, "critic_state") or not hasattr(env, "critic_dim"):
+        raise ValueError(
+            f"PPOConfig.privileged_critic is set, but {type(env).__name__} offers no critic-only "
+            "state (critic_dim, critic_state()); set privileged_critic = false or use an env "
+            "that has one (evorew.pour.batch.BatchEnv)"
+        )
+    return int(env.critic_dim)
+
+
+def critic_obs(env: Any, c: int) -> np.ndarray:
+    """[N, C] float32 critic-only state of ``env`` (an empty [N, 0] when ``c`` is 0)."""
+    if c == 0:
+        return np.zeros((env.num_envs, 0), np.float32)
+    x = np.asarray(env.critic_state(), np.float32)
+    if x.shape != (env.num_envs, c):
+        raise ValueError(
+            f"env returned a critic state of shape {x.shape}, expected {(env.num_envs, c)}"
+        )
+    return np.nan_to_num(x, posinf=0.0, neginf=0.0)
 
 
 def env_seeds(seeds: Sequence[int], envs_per_member: int) -> np.ndarray:
@@ -81,10 +112,13 @@ class Batch(NamedTuple):
     diverged: np.ndarray
     nonfinite: np.ndarray
 
-    def rollout(self, last_obs: jax.Array) -> Rollout:
-        """The learner's per-member view, ``[P, T, E, ...]``."""
+    def rollout(self, last_obs: jax.Array, last_critic_obs: jax.Array) -> Rollout:
+        """The learner's per-member view, ``[P, T, E, ...]``, with the normalised observation
+        ``[P, E, D]`` and critic-only state ``[P, E, C]`` after the last step."""
         return Rollout(
-            **{k: np.swapaxes(v, 0, 1) for k, v in self.fields.items()}, last_obs=last_obs
+            **{k: np.swapaxes(v, 0, 1) for k, v in self.fields.items()},
+            last_obs=last_obs,
+            last_critic_obs=last_critic_obs,
         )
 
 
@@ -101,15 +135,19 @@ def collect_rollout(
     state (:class:`~evorew.ppo.learner.Exploration`, keys [P, 2]); returns the
     :class:`Batch`, the observation after the last step and the advanced noise state. Non-finite
     observations or terms (a diverged simulation) are counted and zeroed so that they cannot
-    poison the learner.
+    poison the learner. The critic-only state is read from the env when the members' critic
+    uses one (``states.critic_stats`` of size C > 0, :func:`critic_obs`).
     """
     n, d, a = obs.shape[0], obs.shape[1], int(env.act_dim)
     p = explore.key.shape[0]
     e = n // p
+    c = int(states.critic_stats.mean.shape[-1])
     z = np.zeros
     f = {
         "obs": z((t_steps, p, e, d), np.float32),
         "raw_obs": z((t_steps, p, e, d), np.float32),
+        "critic_obs": z((t_steps, p, e, c), np.float32),
+        "raw_critic_obs": z((t_steps, p, e, c), np.float32),
         "actions": z((t_steps, p, e, a), np.float32),
         "logp": z((t_steps, p, e), np.float32),
         "values": z((t_steps, p, e), np.float32),
@@ -120,10 +158,17 @@ def collect_rollout(
     diverged, nonfinite = z(n, np.int64), z(n, np.int64)
     for t in range(t_steps):
         f["raw_obs"][t] = obs.reshape(p, e, d)
-        a_clip, a_raw, logp, v, o_norm, explore = act(
-            states.params, states.obs_stats, f["raw_obs"][t], explore
+        f["raw_critic_obs"][t] = critic_obs(env, c).reshape(p, e, c)
+        a_clip, a_raw, logp, v, o_norm, c_norm, explore = act(
+            states.params,
+            states.obs_stats,
+            states.critic_stats,
+            f["raw_obs"][t],
+            f["raw_critic_obs"][t],
+            explore,
         )
         f["obs"][t], f["actions"][t], f["logp"][t], f["values"][t] = o_norm, a_raw, logp, v
+        f["critic_obs"][t] = c_norm
         obs, terms, done, info = env.step(np.asarray(a_clip).reshape(n, a))
         obs = check_obs(obs, n, d)
         terms = np.asarray(terms, np.float32).reshape(n, 3)

@@ -48,6 +48,10 @@ class Checkpoint:
       obs_dim, act_dim: observation and action sizes.
       versions: ``evorew.versions.library_versions()`` at training time.
       meta: JSON-serialisable extras (seed, env_steps, updates, ...).
+      critic_dim: size C of the critic-only state the critic was trained on
+        (``PPOConfig.privileged_critic``; 0: none, and files without it in their header).
+      critic_stats: its normaliser, ``[C]`` arrays (saved only when C > 0). The policy never
+        reads it: it only lets training go on from this checkpoint.
     """
 
     params: Any
@@ -60,6 +64,14 @@ class Checkpoint:
     act_dim: int
     versions: dict[str, str] = dataclasses.field(default_factory=dict)
     meta: dict[str, Any] = dataclasses.field(default_factory=dict)
+    critic_dim: int = 0
+    critic_stats: RunningStats | None = None
+
+    def __post_init__(self) -> None:
+        if self.critic_stats is None:
+            object.__setattr__(
+                self, "critic_stats", RunningStats(*map(np.asarray, stats_init(self.critic_dim)))
+            )
 
     @classmethod
     def from_member(
@@ -73,6 +85,7 @@ class Checkpoint:
     ) -> Checkpoint:
         """From one member's :class:`~evorew.ppo.learner.MemberState` (unstacked)."""
         s = jax.tree.map(np.asarray, state)
+        c_stats = RunningStats(*s.critic_stats)
         return cls(
             params=s.params,
             obs_stats=RunningStats(*s.obs_stats),
@@ -84,15 +97,20 @@ class Checkpoint:
             act_dim=int(act_dim),
             versions=library_versions(),
             meta=dict(meta or {}),
+            critic_dim=int(c_stats.mean.shape[-1]),
+            critic_stats=c_stats,
         )
 
     def _trees(self) -> dict[str, Any]:
-        return {
+        trees = {
             "params": self.params,
             "obs_stats": self.obs_stats,
             "ret_stats": self.ret_stats,
             "opt_state": self.opt_state,
         }
+        if self.critic_dim:
+            trees["critic_stats"] = self.critic_stats
+        return trees
 
     # -- persistence ------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> Path:
@@ -109,6 +127,7 @@ class Checkpoint:
             "weights": [float(w) for w in np.asarray(self.weights).reshape(3)],
             "obs_dim": int(self.obs_dim),
             "act_dim": int(self.act_dim),
+            "critic_dim": int(self.critic_dim),
             "versions": self.versions,
             "meta": self.meta,
         }
@@ -141,6 +160,9 @@ class Checkpoint:
         try:
             cfg = PPOConfig.from_dict(header["config"])
             o_dim, a_dim = int(header["obs_dim"]), int(header["act_dim"])
+            c_dim = int(header.get("critic_dim", 0))
+            if c_dim < 0 or c_dim and not cfg.privileged_critic:
+                raise ValueError(f"critic_dim {c_dim} does not fit its config")
             weights = np.asarray(header["weights"], np.float32).reshape(3)
         except (KeyError, TypeError, ValueError) as e:
             raise CheckpointError(f"{path} has an invalid header ({e})") from e
@@ -149,14 +171,19 @@ class Checkpoint:
                 raise CheckpointError(f"{path} has {name} = {got}, but {want} is needed")
         if config is not None:
             _check_config(path, cfg, config, strict)
-        params = networks.init_params(jax.random.PRNGKey(0), o_dim, a_dim, cfg)
+        params = networks.init_params(jax.random.PRNGKey(0), o_dim, a_dim, cfg, c_dim)
         templates = {
             "params": params,
             "obs_stats": stats_init(o_dim),
             "ret_stats": stats_init(1),
             "opt_state": make_optimizer(cfg).init(params),
         }
+        if c_dim:
+            templates["critic_stats"] = stats_init(c_dim)
         trees = {n: _fill(path, n, t, arrays) for n, t in templates.items()}
+        extra = {k.split("/")[0] for k in arrays} - set(templates)
+        if extra:
+            raise CheckpointError(f"{path} has arrays its header does not explain: {sorted(extra)}")
         return cls(
             params=trees["params"],
             obs_stats=RunningStats(*trees["obs_stats"]),
@@ -168,17 +195,27 @@ class Checkpoint:
             act_dim=a_dim,
             versions=dict(header.get("versions", {})),
             meta=dict(header.get("meta", {})),
+            critic_dim=c_dim,
+            critic_stats=RunningStats(*trees["critic_stats"]) if c_dim else None,
         )
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Checkpoint):
             return NotImplemented
-        if (self.config, self.obs_dim, self.act_dim, self.versions, self.meta) != (
+        if (
+            self.config,
+            self.obs_dim,
+            self.act_dim,
+            self.versions,
+            self.meta,
+            self.critic_dim,
+        ) != (
             other.config,
             other.obs_dim,
             other.act_dim,
             other.versions,
             other.meta,
+            other.critic_dim,
         ) or not np.array_equal(self.weights, other.weights):
             return False
         for name, tree in self._trees().items():

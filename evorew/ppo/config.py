@@ -15,7 +15,13 @@ KEEP = ("best", "last")
 
 #: Fields that decide the shapes and meaning of the network parameters; a checkpoint can only
 #: initialise a learner whose config agrees on these.
-ARCHITECTURE_FIELDS = ("actor_hidden", "critic_hidden", "activation", "normalize_obs")
+ARCHITECTURE_FIELDS = (
+    "actor_hidden",
+    "critic_hidden",
+    "activation",
+    "normalize_obs",
+    "privileged_critic",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -57,6 +63,13 @@ class PPOConfig:
     """Hidden layer widths of the actor MLP."""
     critic_hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the critic MLP."""
+    privileged_critic: bool = False
+    """Asymmetric actor-critic (Pinto et al., RSS 2018): the critic also sees the env's
+    critic-only state (``VecEnv.critic_state``; for the pour, the liquid left in the glass, the
+    credit so far, the episode's drawn liquid and container and the slosh,
+    ``evorew.pour.batch.BatchEnv.critic_state``), which the policy does not observe. Only
+    training uses it: the actor, the checkpoint's policy and everything evaluated act on the
+    observation alone. False: the critic sees what the policy sees."""
     activation: str = "tanh"
     """Hidden activation, one of :data:`ACTIVATIONS`."""
     init_log_std: float = 0.0
@@ -166,7 +179,13 @@ class PPOConfig:
             raise bad("lr_schedule", f"one of {LR_SCHEDULES}")
         if self.keep not in KEEP:
             raise bad("keep", f"one of {KEEP}")
-        for name in ("clip_value_loss", "normalize_advantages", "scale_rewards", "normalize_obs"):
+        for name in (
+            "clip_value_loss",
+            "normalize_advantages",
+            "scale_rewards",
+            "normalize_obs",
+            "privileged_critic",
+        ):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, "a bool")
         if self.batch_size % self.minibatches:

@@ -33,6 +33,7 @@ class MemberState(NamedTuple):
     ret_stats: RunningStats  # [1] discounted-return statistics for reward scaling
     ret_acc: jax.Array  # [E] running discounted return per env
     key: jax.Array  # PRNG key for minibatch shuffling
+    critic_stats: RunningStats  # [C] statistics of the critic-only state (C = 0: none)
 
 
 class Rollout(NamedTuple):
@@ -46,6 +47,9 @@ class Rollout(NamedTuple):
     terms: jax.Array  # [T, E, 3] reward terms in evorew.reward.TERMS order
     dones: jax.Array  # [T, E] bool
     last_obs: jax.Array  # [E, D] normalised observation after the last step
+    critic_obs: jax.Array  # [T, E, C] normalised critic-only state (C = 0 without one)
+    raw_critic_obs: jax.Array  # [T, E, C] raw critic-only state (for its normaliser)
+    last_critic_obs: jax.Array  # [E, C] normalised critic-only state after the last step
 
 
 def lr_schedule(config: PPOConfig) -> optax.Schedule:
@@ -71,18 +75,25 @@ def init_member(
     config: PPOConfig,
     params: networks.Params | None = None,
     obs_stats: RunningStats | None = None,
+    critic_dim: int = 0,
+    critic_stats: RunningStats | None = None,
 ) -> MemberState:
-    """A member's initial state; ``params``/``obs_stats`` override the fresh ones (inheritance).
+    """A member's initial state; ``params``/``obs_stats``/``critic_stats`` override the fresh
+    ones (inheritance). ``critic_dim`` is the size C of the critic-only state
+    (``PPOConfig.privileged_critic``; 0 without one).
 
     The optimiser state and the reward scaler always start fresh.
     """
     k_init, k_train = jax.random.split(key)
     if params is None:
-        params = networks.init_params(k_init, obs_dim, act_dim, config)
+        params = networks.init_params(k_init, obs_dim, act_dim, config, critic_dim)
     params = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), params)
     if obs_stats is None:
         obs_stats = stats_init(obs_dim)
+    if critic_stats is None:
+        critic_stats = stats_init(critic_dim)
     obs_stats = RunningStats(*(jnp.asarray(x, jnp.float32) for x in obs_stats))
+    critic_stats = RunningStats(*(jnp.asarray(x, jnp.float32) for x in critic_stats))
     return MemberState(
         params=params,
         opt_state=make_optimizer(config).init(params),
@@ -90,6 +101,7 @@ def init_member(
         ret_stats=stats_init(1),
         ret_acc=jnp.zeros(config.envs_per_member, jnp.float32),
         key=k_train,
+        critic_stats=critic_stats,
     )
 
 
@@ -144,11 +156,15 @@ def member_act(
     config: PPOConfig,
     params: networks.Params,
     stats: RunningStats,
+    critic_stats: RunningStats,
     raw_obs: jax.Array,
+    raw_critic_obs: jax.Array,
     explore: Exploration,
 ) -> tuple[jax.Array, ...]:
-    """One member's policy step on its raw observations ``[E, D]``: ``(clipped actions [E, A],
-    actions [E, A], logp [E], values [E], normalised obs [E, D], next explore)``.
+    """One member's policy step on its raw observations ``[E, D]`` and critic-only state
+    ``[E, C]``: ``(clipped actions [E, A], actions [E, A], logp [E], values [E], normalised obs
+    [E, D], normalised critic-only state [E, C], next explore)``. The actor sees the
+    observation alone; the critic sees both (:func:`~evorew.ppo.networks.critic_input`).
 
     The action is ``mean + std * noise`` with the noise advanced by
     :func:`~evorew.ppo.networks.correlated_noise`; ``logp`` is the per-step Gaussian's
@@ -160,21 +176,24 @@ def member_act(
     z = networks.correlated_noise(sub, explore.noise, config.noise_correlation)
     a = mean + jnp.exp(log_std) * z
     logp = networks.log_prob(a, mean, log_std)
-    v = networks.critic(params, obs, config.activation)
-    return jnp.clip(a, -1.0, 1.0), a, logp, v, obs, Exploration(key, z)
+    c_obs = _norm_obs(config, critic_stats, raw_critic_obs)
+    v = networks.critic(params, networks.critic_input(obs, c_obs), config.activation)
+    return jnp.clip(a, -1.0, 1.0), a, logp, v, obs, c_obs, Exploration(key, z)
 
 
 @functools.lru_cache(maxsize=16)
 def make_act(config: PPOConfig) -> Callable:
     """Jitted :func:`member_act` of ``config`` for the population: ``act(params, obs_stats,
-    raw_obs [P, E, D], explore)`` with ``explore`` the members' stacked :class:`Exploration`
-    (keys [P, 2], noise [P, E, A]); every output gets a leading ``P``."""
+    critic_stats, raw_obs [P, E, D], raw_critic_obs [P, E, C], explore)`` with ``explore`` the
+    members' stacked :class:`Exploration` (keys [P, 2], noise [P, E, A]); every output gets a
+    leading ``P``."""
     return jax.jit(population_map(functools.partial(member_act, config)))
 
 
 @functools.lru_cache(maxsize=16)
 def make_normalize(config: PPOConfig) -> Callable:
-    """Jitted ``norm(obs_stats, raw_obs [P, E, D]) -> [P, E, D]``."""
+    """Jitted ``norm(stats, raw [P, E, D]) -> [P, E, D]`` (observations with ``obs_stats``, the
+    critic-only state with ``critic_stats``)."""
     return jax.jit(population_map(lambda s, o: _norm_obs(config, s, o)))
 
 
@@ -203,13 +222,16 @@ def member_update(
             config.reward_clip,
             config.reward_std_floor,
         )
-    last_value = networks.critic(state.params, ro.last_obs, config.activation)
+    last_value = networks.critic(
+        state.params, networks.critic_input(ro.last_obs, ro.last_critic_obs), config.activation
+    )
     adv, returns = losses.gae(
         train_r, ro.values, ro.dones, last_value, config.gamma, config.gae_lambda
     )
-    n = config.batch_size
+    n, c = config.batch_size, ro.critic_obs.shape[-1]
     flat = losses.Batch(
         obs=ro.obs.reshape(n, -1),
+        critic_obs=ro.critic_obs.reshape(n, c),
         actions=ro.actions.reshape(n, -1),
         logp=ro.logp.reshape(n),
         values=ro.values.reshape(n),
@@ -245,10 +267,13 @@ def member_update(
     metrics["r_accuracy"] = parts["accuracy"]
     metrics["r_time_discount"] = parts["time_discount"]
     metrics["r_effort"] = parts["effort"]
-    obs_stats = state.obs_stats
+    obs_stats, critic_stats = state.obs_stats, state.critic_stats
     if config.normalize_obs:
         obs_stats = stats_update(obs_stats, ro.raw_obs.reshape(n, -1).astype(jnp.float32))
-    new = MemberState(params, opt_state, obs_stats, ret_stats, ret_acc, key)
+        if c:
+            raw_c = ro.raw_critic_obs.reshape(n, c).astype(jnp.float32)
+            critic_stats = stats_update(critic_stats, raw_c)
+    new = MemberState(params, opt_state, obs_stats, ret_stats, ret_acc, key, critic_stats)
     return new, metrics
 
 

@@ -76,6 +76,7 @@ class Batch(NamedTuple):
     values: jax.Array  # [B] behaviour value estimate
     adv: jax.Array  # [B]
     returns: jax.Array  # [B]
+    critic_obs: jax.Array  # [B, C] normalised critic-only state (C = 0 without one)
 
 
 def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[jax.Array, dict]:
@@ -86,7 +87,9 @@ def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[
     if config.normalize_advantages:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
     pg = clipped_surrogate(logp, batch.logp, adv, config.clip_eps)
-    value = networks.critic(params, batch.obs, config.activation)
+    value = networks.critic(
+        params, networks.critic_input(batch.obs, batch.critic_obs), config.activation
+    )
     vl = value_loss(value, batch.values, batch.returns, config.clip_eps, config.clip_value_loss)
     ent = networks.entropy(log_std)
     loss = pg - config.ent_coef * ent + config.vf_coef * vl

@@ -48,15 +48,18 @@ def mlp(layers: list[dict], x: jax.Array, activation: str) -> jax.Array:
     return x @ layers[-1]["w"] + layers[-1]["b"]
 
 
-def init_params(key: jax.Array, obs_dim: int, act_dim: int, config: PPOConfig) -> Params:
-    """Fresh actor and critic parameters."""
+def init_params(
+    key: jax.Array, obs_dim: int, act_dim: int, config: PPOConfig, critic_dim: int = 0
+) -> Params:
+    """Fresh actor and critic parameters; the critic's input is the observation and the
+    ``critic_dim`` values of the critic-only state (:func:`critic_input`)."""
     ka, kc = jax.random.split(key)
     return {
         "actor": {
             "mlp": init_mlp(ka, (obs_dim, *config.actor_hidden, act_dim), 0.01),
             "log_std": jnp.full((act_dim,), config.init_log_std, jnp.float32),
         },
-        "critic": {"mlp": init_mlp(kc, (obs_dim, *config.critic_hidden, 1), 1.0)},
+        "critic": {"mlp": init_mlp(kc, (obs_dim + critic_dim, *config.critic_hidden, 1), 1.0)},
     }
 
 
@@ -65,8 +68,16 @@ def actor(params: Params, obs: jax.Array, activation: str) -> tuple[jax.Array, j
     return mlp(params["actor"]["mlp"], obs, activation), params["actor"]["log_std"]
 
 
+def critic_input(obs: jax.Array, critic_obs: jax.Array) -> jax.Array:
+    """The critic's input ``[..., D + C]``: the normalised observation ``[..., D]`` and the
+    normalised critic-only state ``[..., C]`` (asymmetric actor-critic, Pinto et al., "Asymmetric
+    Actor Critic for Image-Based Robot Learning", RSS 2018; C = 0: the symmetric critic)."""
+    return jnp.concatenate([obs, critic_obs], axis=-1)
+
+
 def critic(params: Params, obs: jax.Array, activation: str) -> jax.Array:
-    """State value ``[...]`` for normalised observations ``[..., D]``."""
+    """State value ``[...]`` for the critic's normalised input ``[..., D + C]``
+    (:func:`critic_input`)."""
     return mlp(params["critic"]["mlp"], obs, activation)[..., 0]
 
 

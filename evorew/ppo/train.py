@@ -30,6 +30,8 @@ from evorew.ppo.acting import (
     VecEnv,
     check_obs,
     collect_rollout,
+    critic_dim,
+    critic_obs,
     env_seeds,
 )
 from evorew.ppo.checkpoint import Checkpoint
@@ -126,7 +128,8 @@ def train_population(
     if env.num_envs != n:
         raise ValueError(f"make_env({n}, ...) built an env with {env.num_envs} envs; need P * E")
     d, a = int(env.obs_dim), int(env.act_dim)
-    states = _init_states(seeds, d, a, config, init)
+    c = critic_dim(env, config.privileged_critic)
+    states = _init_states(seeds, d, a, config, init, c)
     act, norm, update = make_act(config), make_normalize(config), make_update(config)
     explore = exploration_init(seeds, e, a)
     w_dev, schedule = jnp.asarray(weights), lr_schedule(config)
@@ -140,8 +143,9 @@ def train_population(
         batch, obs, explore = collect_rollout(env, act, states, obs, explore, t_steps)
         t1 = time.perf_counter()
         last = norm(states.obs_stats, obs.reshape(p, e, d))
+        last_c = norm(states.critic_stats, critic_obs(env, c).reshape(p, e, c))
         acted = states  # the policy that collected this rollout (arrays are immutable)
-        states, m = update(states, batch.rollout(last), w_dev)
+        states, m = update(states, batch.rollout(last, last_c), w_dev)
         if (ceiling := config.log_std_ceiling(u)) is not None:
             states = cap_log_std(states, ceiling)
         m = jax.tree.map(np.asarray, m)
@@ -301,13 +305,13 @@ class _Keeper:
         return jax.tree.map(lambda x: x[i], final)
 
 
-def _init_states(seeds, d, a, config, init):
+def _init_states(seeds, d, a, config, init, c=0):
     members = []
     for i, s in enumerate(seeds):
         ck = init[i] if init is not None else None
         key = jax.random.PRNGKey(int(s))
         if ck is None:
-            members.append(init_member(key, d, a, config))
+            members.append(init_member(key, d, a, config, critic_dim=c))
             continue
         if (ck.obs_dim, ck.act_dim) != (d, a):
             raise ValueError(
@@ -321,7 +325,16 @@ def _init_states(seeds, d, a, config, init):
         }
         if diff:
             raise ValueError(f"init[{i}] checkpoint has another architecture (saved, now): {diff}")
-        members.append(init_member(key, d, a, config, _reopened(ck.params, config), ck.obs_stats))
+        if ck.critic_dim != c:
+            raise ValueError(
+                f"init[{i}] checkpoint's critic sees {ck.critic_dim} critic-only values; the env "
+                f"and config give {c}"
+            )
+        members.append(
+            init_member(
+                key, d, a, config, _reopened(ck.params, config), ck.obs_stats, c, ck.critic_stats
+            )
+        )
     return jax.tree.map(lambda *xs: jnp.stack(xs), *members)
 
 

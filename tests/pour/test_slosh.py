@@ -176,6 +176,42 @@ def _hold(cfg):
     return np.zeros(6)  # an action of 0 is the home pose
 
 
+def test_the_critic_state_tells_the_episodes_apart_and_follows_the_pour():
+    """What an asymmetric critic may see (``BatchEnv.critic_state``): the episodes the policy
+    cannot tell apart at t = 0 differ in it, and it follows the liquid through a pour and an
+    automatic reset."""
+    from evorew.pour.batch import CRITIC_STATE
+
+    cfg = dataclasses.replace(CFG, init_joint_noise=0.0, episode_seconds=2.0)
+    env = BatchEnv(2, seed=np.array([1, 2]), config=cfg)
+    col = {n: i for i, n in enumerate(CRITIC_STATE)}
+    c0 = env.critic_state()
+    assert c0.shape == (2, env.critic_dim) == (2, len(CRITIC_STATE)) and c0.dtype == np.float32
+    np.testing.assert_allclose(c0[:, col["fill_left"]], 1.0)
+    np.testing.assert_array_equal(c0[:, col["credit"]], 0.0)
+    p = [env.episode_params(i) for i in range(2)]
+    np.testing.assert_allclose(
+        c0[:, col["discharge"]], [q["discharge_coefficient"] for q in p], rtol=1e-6
+    )
+    np.testing.assert_allclose(
+        c0[:, col["liquid_over_target"]], [q["liquid_mass"] / cfg.target_mass for q in p], 1e-5
+    )
+    assert np.abs(c0[0] - c0[1]).max() > 0.05
+    tilt, rows = 0.0, []
+    for _ in range(cfg.episode_steps):
+        tilt = min(tilt + 1.5 * cfg.control_dt, 2.0)
+        pose = np.zeros((2, 6))
+        pose[:, 3] = tilt
+        env.step(actions.action_from_pose(pose, cfg))
+        rows.append(env.critic_state()[0])
+    rows = np.array(rows)
+    np.testing.assert_allclose(rows[:-1, col["fill_left"]].min(), rows[-2, col["fill_left"]])
+    assert rows[-2, col["fill_left"]] < 0.5 and rows[-2, col["released"]] > 0.5, "it poured"
+    assert rows[:-1, col["outflow"]].max() > 0
+    # the last step ended the episode: the critic state is the new episode's
+    assert rows[-1, col["fill_left"]] == 1.0 and rows[-1, col["credit"]] == 0.0
+
+
 def test_joint_targets_respect_the_panda_velocity_and_acceleration_limits():
     n, dt = 4, CFG.control_dt
     q = np.tile(robot.Q_HOME, (n, 1))

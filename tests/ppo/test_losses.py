@@ -94,7 +94,13 @@ def test_ppo_loss_at_behaviour_policy():
     act = networks.sample(jax.random.PRNGKey(2), mean, log_std)
     values = networks.critic(params, obs, cfg.activation)
     batch = losses.Batch(
-        obs, act, networks.log_prob(act, mean, log_std), values, jnp.arange(8.0), values + 1.0
+        obs,
+        act,
+        networks.log_prob(act, mean, log_std),
+        values,
+        jnp.arange(8.0),
+        values + 1.0,
+        jnp.zeros((8, 0)),
     )
     loss, m = losses.ppo_loss(params, batch, cfg)
     assert float(m["approx_kl"]) == pytest.approx(0.0, abs=1e-6)
