@@ -13,16 +13,23 @@ the checks of the task "Make the weights matter":
 * w_e = 0 against w_e = 1: effort differs >= 2x, or the motion differs (the parked glass).
 
 ``--init-from`` fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of
-training from scratch, at ``--steps`` env steps each.
+training from scratch, at ``--steps`` env steps each. ``--check DIR`` trains nothing: it
+evaluates the checkpoints a ``--save-dir DIR`` run wrote (``wt{w_t}-we{w_e}-s{seed}.npz``) on
+the task of the ``--task`` options. Each policy's row also gives the mean share spilled and the
+rubric's checks that failed (in how many episodes).
 
     python benchmarks/time_preference.py [--w-t 1,4,7] [--w-e 0,1] [--seeds 0,1] [--steps N]
         [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
+        [--save-dir DIR]
+    python benchmarks/time_preference.py --check DIR [--task KEY=VALUE]
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
+import re
 import time
 from pathlib import Path
 
@@ -46,7 +53,12 @@ def summarise(records) -> dict:
     rows = [checks(r) for r in records]
     last = [r.time >= r.time[-1] - 1.0 for r in records]
     ee = np.array([r.ee_pos[m].mean(0) for r, m in zip(records, last)])
+    fails = collections.Counter(
+        k for r in rows for k in ("accurate", "clean", "stopped", "at_rest") if not r[k]
+    )
     return {
+        "spill": float(np.mean([r["spill"] for r in rows])),
+        "fails": ", ".join(f"{k} {n}" for k, n in fails.most_common()) or "-",
         "achieved": int(sum(r["achieved"] for r in rows)),
         "ttt": float(np.nanmedian([r["time_to_target"] for r in rows])),
         "stream": float(np.nanmedian([r["stream_s"] for r in rows])),
@@ -55,6 +67,35 @@ def summarise(records) -> dict:
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
     }
+
+
+HEADER = (
+    "  w_t |  w_e | seed | achieved | time to target s | stream s | fill x | effort | "
+    "parked x, z m | spill | failed checks (episodes)"
+)
+
+
+def row(wt: float, we: float, s: int, r: dict) -> str:
+    return (
+        f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
+        f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | "
+        f"{r['park_x']:+.3f}, {r['park_z']:+.3f} | {r['spill']:5.2f} | {r['fails']}"
+    )
+
+
+def checks_only(folder: Path, task: TaskConfig) -> None:
+    """Evaluate every ``wt{w_t}-we{w_e}-s{seed}.npz`` in ``folder`` and print its row."""
+    files = sorted(folder.glob("wt*-we*-s*.npz"))
+    if not files:
+        raise SystemExit(f"no wt*-we*-s*.npz checkpoints in {folder}: give a --save-dir's folder")
+    print(f"task {task}\n{HEADER}")
+    for f in files:
+        m = re.fullmatch(r"wt([\d.]+)-we([\d.]+)-s(\d+)\.npz", f.name)
+        if m is None:
+            continue
+        wt, we, s = float(m[1]), float(m[2]), int(m[3])
+        recs = evaluate(Checkpoint.load(f).policy(), 10, EVAL_SEED, task, f"policy:{f.stem}")
+        print(row(wt, we, s, summarise(recs)), flush=True)
 
 
 def main() -> None:
@@ -68,6 +109,7 @@ def main() -> None:
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     ap.add_argument("--save-dir", default=None, help="write each member's checkpoint here")
+    ap.add_argument("--check", default=None, metavar="DIR", help="evaluate a --save-dir's policies")
     args = ap.parse_args()
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
@@ -83,6 +125,9 @@ def main() -> None:
     if args.init_from:
         ck = Checkpoint.load(Path(args.init_from))
         init = [ck] * len(members)
+    if args.check:
+        checks_only(Path(args.check), task)
+        return
     print(f"task {task}\nppo {cfg}\nmembers (w_t, w_e, seed) {members}", flush=True)
     t0 = time.perf_counter()
     res = train_population(
@@ -98,10 +143,7 @@ def main() -> None:
         f"{time.perf_counter() - t0:.0f} s",
         flush=True,
     )
-    print(
-        "  w_t |  w_e | seed | achieved | time to target s | stream s | fill x | effort | "
-        "parked x, z m"
-    )
+    print(HEADER)
     out = {}
     if args.save_dir:
         Path(args.save_dir).mkdir(parents=True, exist_ok=True)
@@ -110,11 +152,7 @@ def main() -> None:
     for (wt, we, s), ck in zip(members, res.checkpoints):
         recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")
         r = out[(wt, we, s)] = summarise(recs)
-        print(
-            f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
-            f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | "
-            f"{r['park_x']:+.3f}, {r['park_z']:+.3f}"
-        )
+        print(row(wt, we, s, r))
     w_ts = sorted({wt for wt, _ in pairs if _ == base.w_e})
     if len(w_ts) >= 2:
         lo, hi = w_ts[0], w_ts[-1]
