@@ -12,8 +12,10 @@ the checks of the task "Make the weights matter":
   every seed;
 * w_e = 0 against w_e = 1: effort differs >= 2x, or the motion differs (the parked glass).
 
-``--init-from`` fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of
-training from scratch, at ``--steps`` env steps each. ``--check DIR`` trains nothing: it
+``--save-dir DIR`` writes each policy's checkpoint and the training curves (``metrics.csv``,
+one row per member and update, ``evorew.ppo.train.TrainResult``) there. ``--init-from``
+fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of training from
+scratch, at ``--steps`` env steps each. ``--check DIR`` trains nothing: it
 evaluates the checkpoints a ``--save-dir DIR`` run wrote (``wt{w_t}-we{w_e}-s{seed}.npz``) on
 the task of the ``--task`` options. Each policy's row also gives the mean share spilled and the
 rubric's checks that failed (in how many episodes).
@@ -149,6 +151,7 @@ def main() -> None:
         Path(args.save_dir).mkdir(parents=True, exist_ok=True)
         for (wt, we, s), ck in zip(members, res.checkpoints):
             ck.save(Path(args.save_dir) / f"wt{wt}-we{we}-s{s}.npz")
+        res.metrics.to_csv(Path(args.save_dir) / "metrics.csv", index=False)
     for (wt, we, s), ck in zip(members, res.checkpoints):
         recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")
         r = out[(wt, we, s)] = summarise(recs)
