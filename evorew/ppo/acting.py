@@ -57,16 +57,22 @@ def critic_dim(env: Any, privileged: bool) -> int:
     return int(env.critic_dim)
 
 
-def critic_obs(env: Any, c: int) -> np.ndarray:
-    """[N, C] float32 critic-only state of ``env`` (an empty [N, 0] when ``c`` is 0)."""
+def critic_obs(env: Any, c: int) -> tuple[np.ndarray, np.ndarray]:
+    """``env``'s [N, C] float32 critic-only state (an empty [N, 0] when ``c`` is 0) and an [N]
+    mask of the simulations whose state was not finite. Those rows are zeroed so that they
+    cannot poison the critic; the caller counts them (``Batch.nonfinite``), as it counts
+    non-finite observations."""
     if c == 0:
-        return np.zeros((env.num_envs, 0), np.float32)
+        return np.zeros((env.num_envs, 0), np.float32), np.zeros(env.num_envs, bool)
     x = np.asarray(env.critic_state(), np.float32)
     if x.shape != (env.num_envs, c):
         raise ValueError(
             f"env returned a critic state of shape {x.shape}, expected {(env.num_envs, c)}"
         )
-    return np.nan_to_num(x, posinf=0.0, neginf=0.0)
+    bad = ~np.isfinite(x).all(-1)
+    if bad.any():
+        x = np.where(bad[:, None], np.float32(0.0), x)
+    return x, bad
 
 
 def env_seeds(seeds: Sequence[int], envs_per_member: int) -> np.ndarray:
@@ -103,7 +109,8 @@ class Batch(NamedTuple):
     ``fields`` holds the :class:`Rollout` arrays ``[T, P, E, ...]`` (all but ``last_obs``);
     ``dones`` is ``[T, N]``, ``info`` the env's ``poured_fraction`` / ``spilled_fraction`` at
     every step ``[T, N]`` (NaN where the env gave none), ``diverged`` / ``nonfinite`` the per-env
-    counts of steps the env reported diverged / returned non-finite observations or terms.
+    counts of steps the env reported diverged / returned non-finite observations, terms or
+    critic-only state.
     """
 
     fields: dict[str, np.ndarray]
@@ -134,8 +141,8 @@ def collect_rollout(
     ``obs`` is the current [N, D] observation and ``explore`` the population's action-noise
     state (:class:`~evorew.ppo.learner.Exploration`, keys [P, 2]); returns the
     :class:`Batch`, the observation after the last step and the advanced noise state. Non-finite
-    observations or terms (a diverged simulation) are counted and zeroed so that they cannot
-    poison the learner. The critic-only state is read from the env when the members' critic
+    observations, terms or critic-only state (a diverged simulation) are counted and zeroed so
+    that they cannot poison the learner. The critic-only state is read from the env when the members' critic
     uses one (``states.critic_stats`` of size C > 0, :func:`critic_obs`).
     """
     n, d, a = obs.shape[0], obs.shape[1], int(env.act_dim)
@@ -158,7 +165,9 @@ def collect_rollout(
     diverged, nonfinite = z(n, np.int64), z(n, np.int64)
     for t in range(t_steps):
         f["raw_obs"][t] = obs.reshape(p, e, d)
-        f["raw_critic_obs"][t] = critic_obs(env, c).reshape(p, e, c)
+        c_raw, c_bad = critic_obs(env, c)
+        nonfinite += c_bad
+        f["raw_critic_obs"][t] = c_raw.reshape(p, e, c)
         a_clip, a_raw, logp, v, o_norm, c_norm, explore = act(
             states.params,
             states.obs_stats,

@@ -77,7 +77,7 @@ class TrainResult:
         second of this update, rollout + update), wall_s (since the start), rollout_s / physics_s /
         learn_s (this update's seconds collecting the rollout, of them stepping the env, and
         updating the networks; shared by the population), diverged (env steps that
-        reported ``info["diverged"]``), nonfinite (env steps whose obs/terms were NaN/inf; zeroed
+        reported ``info["diverged"]``), nonfinite (env steps whose obs/terms/critic state were NaN/inf; zeroed
         before learning), lr, the
         :data:`LOSS_KEYS`, and w_a, w_t, w_e.
       wall_s: total seconds.
@@ -143,7 +143,8 @@ def train_population(
         batch, obs, explore = collect_rollout(env, act, states, obs, explore, t_steps)
         t1 = time.perf_counter()
         last = norm(states.obs_stats, obs.reshape(p, e, d))
-        last_c = norm(states.critic_stats, critic_obs(env, c).reshape(p, e, c))
+        # a non-finite row here is counted as the next rollout's first step
+        last_c = norm(states.critic_stats, critic_obs(env, c)[0].reshape(p, e, c))
         acted = states  # the policy that collected this rollout (arrays are immutable)
         states, m = update(states, batch.rollout(last, last_c), w_dev)
         if (ceiling := config.log_std_ceiling(u)) is not None:

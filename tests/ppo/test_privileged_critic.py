@@ -92,6 +92,33 @@ def test_the_policy_acts_on_the_observation_alone(runs, tmp_path):
         train_population(make_env, w, [1], CFG.replace(total_env_steps=320), init=[back])
 
 
+class NaNCriticEnv(HiddenBonusEnv):
+    """A critic state that goes NaN in simulation 0 every 7th step (a diverged sensor)."""
+
+    def critic_state(self):
+        self.reads = getattr(self, "reads", 0) + 1
+        x = super().critic_state()
+        if self.reads % 7 == 0:
+            x[0] = np.nan
+        return x
+
+
+def test_a_non_finite_critic_state_is_counted_and_kept_out_of_the_learner():
+    """Like a NaN observation, a NaN critic state is zeroed and counted in ``nonfinite``; it
+    must neither pass silently nor poison the critic."""
+    w = np.array([[1.0, 100.0, 0.0]])
+    cfg = CFG.replace(privileged_critic=True, total_env_steps=CFG.batch_size * 2)
+    r = train_population(lambda n, s: NaNCriticEnv(n, s), w, [0], cfg, progress=False)
+    # each update reads the state once per rollout step, then once more for the bootstrap
+    # (that read is the next rollout's first step, counted there)
+    t = CFG.rollout_steps
+    counted = [k for k in range(1, 2 * (t + 1) + 1) if k % 7 == 0 and k % (t + 1)]
+    assert r.metrics["nonfinite"].sum() == len(counted) > 0
+    ck = r.checkpoints[0]
+    assert all(np.isfinite(np.asarray(x)).all() for x in jax.tree.leaves(ck.params))
+    assert np.isfinite(ck.critic_stats.mean).all() and np.isfinite(ck.critic_stats.var).all()
+
+
 def test_an_env_without_a_critic_state_is_refused():
     w = np.array([[1.0, 4.0, 0.0]])
     cfg = CFG.replace(privileged_critic=True, total_env_steps=320)
