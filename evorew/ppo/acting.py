@@ -142,8 +142,8 @@ def collect_rollout(
     state (:class:`~evorew.ppo.learner.Exploration`, keys [P, 2]); returns the
     :class:`Batch`, the observation after the last step and the advanced noise state. Non-finite
     observations, terms or critic-only state (a diverged simulation) are counted and zeroed so
-    that they cannot poison the learner. The critic-only state is read from the env when the members' critic
-    uses one (``states.critic_stats`` of size C > 0, :func:`critic_obs`).
+    that they cannot poison the learner. The critic-only state is read from the env when the
+    members' critic uses one (``states.critic_stats`` of size C > 0, :func:`critic_obs`).
     """
     n, d, a = obs.shape[0], obs.shape[1], int(env.act_dim)
     p = explore.key.shape[0]

@@ -77,8 +77,8 @@ class TrainResult:
         second of this update, rollout + update), wall_s (since the start), rollout_s / physics_s /
         learn_s (this update's seconds collecting the rollout, of them stepping the env, and
         updating the networks; shared by the population), diverged (env steps that
-        reported ``info["diverged"]``), nonfinite (env steps whose obs/terms/critic state were NaN/inf; zeroed
-        before learning), lr, the
+        reported ``info["diverged"]``), nonfinite (env steps whose obs, terms or critic state
+        were NaN/inf; zeroed before learning), lr, the
         :data:`LOSS_KEYS`, and w_a, w_t, w_e.
       wall_s: total seconds.
     """
