@@ -94,6 +94,16 @@ class PPOConfig:
     colored-noise PPO (Hollenstein, Martius & Piater, "Colored Noise in PPO", AAAI 2024); smooth
     exploration spares the robot the jitter that white noise asks of it (Raffin, Kober & Stulp,
     "Smooth Exploration for Robotic Reinforcement Learning", CoRL 2021)."""
+    smooth_coef: float = 0.0
+    """Weight (>= 0) of a temporal smoothness term on the policy, as in CAPS (Mysore, Mabsout,
+    Mancuso & Saenko, "Regularizing Action Policies for Smooth Control with Reinforcement
+    Learning", ICRA 2021, L_T): ``smooth_coef * mean ||mu(s_t) - mu(s_{t+1})||`` over
+    consecutive steps of one episode, added to the loss. It regularises the learner, not the
+    reward: where the reward prices nothing (after the pour, at a small w_t everything but
+    the effort, and the effort of moving a glass slowly is within 0.2 % of holding it still;
+    BENCHMARKS.md) the unregularised mean drifts with the time input and the glass creeps or
+    waves; the term keeps it still there, and elsewhere trades a little against the surrogate.
+    0: off (CleanRL)."""
     scale_rewards: bool = True
     """Divide rewards by the running std of the discounted return (per member, CleanRL/gym)."""
     reward_clip: float = 10.0
@@ -139,7 +149,7 @@ class PPOConfig:
         for name in ("clip_eps", "lr", "max_grad_norm", "reward_clip", "obs_clip"):
             if not _is_num(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a positive number")
-        for name in ("vf_coef", "ent_coef"):
+        for name in ("vf_coef", "ent_coef", "smooth_coef"):
             if not _is_num(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a number >= 0")
         if not _is_num(self.gamma) or not 0 < self.gamma <= 1:

@@ -229,6 +229,7 @@ def member_update(
         train_r, ro.values, ro.dones, last_value, config.gamma, config.gae_lambda
     )
     n, c = config.batch_size, ro.critic_obs.shape[-1]
+    next_obs = jnp.concatenate([ro.obs[1:], ro.last_obs[None]], axis=0)
     flat = losses.Batch(
         obs=ro.obs.reshape(n, -1),
         critic_obs=ro.critic_obs.reshape(n, c),
@@ -237,6 +238,8 @@ def member_update(
         values=ro.values.reshape(n),
         adv=adv.reshape(n),
         returns=returns.reshape(n),
+        next_obs=next_obs.reshape(n, -1),
+        next_same=1.0 - ro.dones.reshape(n).astype(jnp.float32),
     )
     grad_fn = jax.value_and_grad(losses.ppo_loss, has_aux=True)
 

@@ -77,10 +77,26 @@ class Batch(NamedTuple):
     adv: jax.Array  # [B]
     returns: jax.Array  # [B]
     critic_obs: jax.Array  # [B, C] normalised critic-only state (C = 0 without one)
+    next_obs: jax.Array | None = None  # [B, D] normalised observation after the sample's step
+    next_same: jax.Array | None = None  # [B] 1 where next_obs is the same episode's, else 0
+
+
+def action_change(
+    mean: jax.Array, next_mean: jax.Array, same: jax.Array
+) -> tuple[jax.Array, jax.Array]:
+    """CAPS's temporal term: the mean Euclidean distance between the policy's mean actions
+    ``[B, A]`` at consecutive steps of one episode (``same`` [B] masks the steps whose next
+    observation starts a new episode), and the share of samples it averages over. The
+    distance is ``sqrt(d^2 + 1e-8)``, so that its gradient is finite where the means agree."""
+    dist = jnp.sqrt(jnp.sum((mean - next_mean) ** 2, axis=-1) + 1e-8)
+    n = jnp.sum(same)
+    return jnp.sum(same * dist) / jnp.maximum(n, 1.0), n / same.shape[0]
 
 
 def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[jax.Array, dict]:
-    """Total loss ``pg - ent_coef * entropy + vf_coef * value_loss`` and diagnostics."""
+    """Total loss ``pg - ent_coef * entropy + vf_coef * value_loss + smooth_coef *
+    action_change`` and diagnostics (``action_change``, the policy's mean step-to-step change
+    of its mean action, is reported whenever the batch has ``next_obs``, NaN otherwise)."""
     mean, log_std = networks.actor(params, batch.obs, config.activation)
     logp = networks.log_prob(batch.actions, mean, log_std)
     adv = batch.adv
@@ -93,6 +109,12 @@ def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[
     vl = value_loss(value, batch.values, batch.returns, config.clip_eps, config.clip_value_loss)
     ent = networks.entropy(log_std)
     loss = pg - config.ent_coef * ent + config.vf_coef * vl
+    change = jnp.float32(jnp.nan)
+    if batch.next_obs is not None:
+        next_mean, _ = networks.actor(params, batch.next_obs, config.activation)
+        change, _ = action_change(mean, next_mean, batch.next_same)
+        if config.smooth_coef > 0:
+            loss = loss + config.smooth_coef * change
     log_ratio = logp - batch.logp
     ratio = jnp.exp(log_ratio)
     return loss, {
@@ -100,6 +122,7 @@ def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[
         "policy_loss": pg,
         "value_loss": vl,
         "entropy": ent,
+        "action_change": change,
         "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
         "clip_frac": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(jnp.float32)),
     }

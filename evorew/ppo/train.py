@@ -55,6 +55,7 @@ LOSS_KEYS = (
     "entropy",
     "approx_kl",
     "clip_frac",
+    "action_change",
     "explained_variance",
 )
 
