@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evorew.behaviour.rubric import checks
+from evorew.behaviour.rubric import checks, glass_tilt
 from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
@@ -58,7 +58,12 @@ def summarise(records) -> dict:
     fails = collections.Counter(
         k for r in rows for k in ("accurate", "clean", "stopped", "at_rest") if not r[k]
     )
+    tilt = np.degrees([glass_tilt(r) for r in records])  # [episodes, T]
+    at = [int(round(t / records[0].dt)) - 1 for t in (5.0, 9.0)]
     return {
+        "tilt_5": float(np.median(tilt[:, at[0]])),
+        "tilt_9": float(np.median(tilt[:, at[1]])),
+        "tilt_end": float(np.median(tilt[:, -1])),
         "spill": float(np.mean([r["spill"] for r in rows])),
         "fails": ", ".join(f"{k} {n}" for k, n in fails.most_common()) or "-",
         "achieved": int(sum(r["achieved"] for r in rows)),
@@ -73,7 +78,7 @@ def summarise(records) -> dict:
 
 HEADER = (
     "  w_t |  w_e | seed | achieved | time to target s | stream s | fill x | effort | "
-    "parked x, z m | spill | failed checks (episodes)"
+    "parked x, z m | spill | tilt 5/9/10 s deg | failed checks (episodes)"
 )
 
 
@@ -81,7 +86,8 @@ def row(wt: float, we: float, s: int, r: dict) -> str:
     return (
         f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
         f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | "
-        f"{r['park_x']:+.3f}, {r['park_z']:+.3f} | {r['spill']:5.2f} | {r['fails']}"
+        f"{r['park_x']:+.3f}, {r['park_z']:+.3f} | {r['spill']:5.2f} | "
+        f"{r['tilt_5']:5.0f}/{r['tilt_9']:3.0f}/{r['tilt_end']:3.0f} | {r['fails']}"
     )
 
 
