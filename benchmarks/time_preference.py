@@ -67,13 +67,20 @@ def summarise(records) -> dict:
         "spill": float(np.mean([r["spill"] for r in rows])),
         "fails": ", ".join(f"{k} {n}" for k, n in fails.most_common()) or "-",
         "achieved": int(sum(r["achieved"] for r in rows)),
-        "ttt": float(np.nanmedian([r["time_to_target"] for r in rows])),
-        "stream": float(np.nanmedian([r["stream_s"] for r in rows])),
+        "ttt": _median([r["time_to_target"] for r in rows]),
+        "stream": _median([r["stream_s"] for r in rows]),
         "fill": float(np.median([r["container_x"] for r in rows])),
         "effort": float(np.mean([r.effort.sum() for r in records])),
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
     }
+
+
+def _median(values) -> float:
+    """Median of the finite values, NaN (without a warning) when no episode has one."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    return float(np.median(v)) if len(v) else float("nan")
 
 
 HEADER = (
