@@ -81,6 +81,21 @@ def read_grid(path: Path) -> tuple[pd.DataFrame, dict]:
     return done.reset_index(drop=True), info
 
 
+def check_same_grid(grid: pd.DataFrame, search) -> None:
+    """Exit with an error unless the grid's w_t and w_e are the grid of ``search`` (the atlas's
+    config): an atlas drawn over another box is not comparable."""
+    g = search.grid()
+    for name, want in (("w_t", g.w_t), ("w_e", g.w_e)):
+        have = np.unique(grid[name].astype(float))
+        if not all(np.isclose(want, h, rtol=1e-6).any() for h in have):
+            raise SystemExit(
+                f"error: the grid's {name} {have.round(4).tolist()} are not the atlas config's "
+                f"grid {np.round(want, 4).tolist()}: give the config the grid was run with "
+                "(the committed quick result is of the first grid: --set t_scale=additive "
+                "--set baseline.w_t=4 --set sigma_t=1.5)"
+            )
+
+
 def compare(atlas: pd.DataFrame, grid: pd.DataFrame) -> dict:
     """The findings at the grid's points (``atlas``: the atlas's rows at exactly those weights,
     in the grid's order)."""
@@ -164,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     batch = config.search.ppo.batch_size
     steps = max(batch, int(args.fraction * info["env_steps"]) // batch * batch)
     config = load_atlas_config(args.config, [*args.overrides, f"ppo.total_env_steps={steps}"])
+    check_same_grid(grid, config.search)
     if (args.run / "run.json").is_file():
         if RunStore.open(args.run).meta["mode"] != MODE:
             raise SystemExit(f"error: {args.run} holds a run that is not an atlas")

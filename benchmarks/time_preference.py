@@ -1,5 +1,6 @@
-"""Does PPO follow the reward's optimum? Train w_t = 1, 4, 7 s (baseline w_e) and w_e = 0, 1
-(baseline w_t), two seeds each, in one lockstep population, and report what each policy does.
+"""Does PPO follow the reward's optimum? Train w_t = 1, 10, 100 s (the grid's two ends and its
+baseline, at the baseline w_e) and w_e = 0, 1 (baseline w_t), two seeds each, in one lockstep
+population, and report what each policy does.
 
 Per policy, over 10 deterministic randomised evaluation episodes (seed 12345): the episodes
 that achieve the rubric, median time to target, median stream (first particle out to the
@@ -8,8 +9,9 @@ height and reach over the closing second (where a policy parks the glass after t
 the checks of the task "Make the weights matter":
 
 * every policy meets the rubric in >= 8 of 10 episodes;
-* median stream at w_t = 7 >= 1.5 x that at w_t = 1, and time to target ordered 1 < 4 < 7 on
-  every seed;
+* median stream at the largest w_t >= 1.5 x that at the smallest, and time to target ordered
+  with w_t (1 < 10 < 100) on every seed (the issue asked for w_t = 1, 4 and 7, the first grid's;
+  see ``evorew.search.config.SearchConfig.t_scale`` for why the grid now spans 1-100 s);
 * w_e = 0 against w_e = 1: effort differs >= 2x, or the motion differs (the parked glass).
 
 ``--save-dir DIR`` writes each policy's checkpoint and the training curves (``metrics.csv``,
@@ -20,7 +22,7 @@ evaluates the checkpoints a ``--save-dir DIR`` run wrote (``wt{w_t}-we{w_e}-s{se
 the task of the ``--task`` options. Each policy's row also gives the mean share spilled and the
 rubric's checks that failed (in how many episodes).
 
-    python benchmarks/time_preference.py [--w-t 1,4,7] [--w-e 0,1] [--seeds 0,1] [--steps N]
+    python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
         [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
         [--save-dir DIR]
     python benchmarks/time_preference.py --check DIR [--task KEY=VALUE]
@@ -115,7 +117,7 @@ def checks_only(folder: Path, task: TaskConfig) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--w-t", default="1,4,7")
+    ap.add_argument("--w-t", default="1,10,100")
     ap.add_argument("--w-e", default="0,1")
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--steps", type=int, default=POUR_BASELINE.total_env_steps)

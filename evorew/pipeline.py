@@ -23,7 +23,7 @@ from evorew.behaviour.labelling import (
     summary,
 )
 from evorew.behaviour.model import LabelModel
-from evorew.config import ConfigError, from_dict
+from evorew.config import ConfigError
 from evorew.search.config import SearchConfig
 from evorew.search.plan import baseline_mask
 from evorew.search.store import RunStore
@@ -35,7 +35,7 @@ def _baseline(store: RunStore, cands: pd.DataFrame) -> set[str]:
     mark = cands["baseline"].to_numpy(bool)
     if not mark.any():
         try:
-            config = from_dict(SearchConfig, store.meta["config"])
+            config = SearchConfig.from_saved(store.meta["config"])
         except ConfigError:  # not a config this evorew plans: no baseline to find
             return set()
         mark = baseline_mask(config, store.meta["mode"], cands)

@@ -43,11 +43,18 @@ class RewardWeights:
     Attributes:
       w_a: accuracy weight (> 0), reward per target mass poured. Fixed by the mutation loop.
       w_t: time constant of the exponential time discount in seconds (> 0); small is impatient.
+        The baseline, 10 s, is set by this task's trade-off, not by the paper (which gives no
+        numbers): pouring slower buys accuracy as ``credit ~ 1 - k / T`` with ``k = 0.054 s``
+        over a stream of ``T`` seconds, so by ``T* ~ sqrt(k w_t)`` a pour slower than the
+        arm's fastest useful one (0.68 s) pays from ``w_t ~ T^2 / k = 8.6 s`` on
+        (``benchmarks/reward_optimum.py``, BENCHMARKS.md "Session 9"). At 10 s the baseline sits
+        where the optimum starts to move, and the log-scale grid around it
+        (:class:`evorew.search.config.SearchConfig`) spans a decade either way.
       w_e: effort weight (>= 0); large penalises joint torques.
     """
 
     w_a: float = 10.0
-    w_t: float = 4.0
+    w_t: float = 10.0
     w_e: float = 0.5
 
     def __post_init__(self) -> None:

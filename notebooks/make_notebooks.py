@@ -66,7 +66,7 @@ print("final fractions", {k: round(v, 2) for k, v in scripted.final_fractions.it
     ("md", "## Train one policy with PPO (tiny budget)"),
     (
         "code",
-        """weights = RewardWeights()  # the paper's baseline w_a, w_t, w_e
+        """weights = RewardWeights()  # the baseline w_a, w_t, w_e (w_t = 10 s: see RewardWeights)
 ppo = PPOConfig(envs_per_member=ENVS, rollout_steps=ROLLOUT_STEPS, total_env_steps=TOTAL_ENV_STEPS)
 result = train_population(
     lambda n, seed: BatchEnv(n, seed, task),
@@ -126,7 +126,9 @@ GRID = [
         """# 02 The paper's grid: mutate w_t and w_e, train, label, map weights to skills
 
 The paper mutates the time weight w_t and the effort weight w_e on a Gaussian 5 x 5 grid,
-trains PPO under each configuration and labels the resulting policies. Here: a 2 x 2 grid with
+trains PPO under each configuration and labels the resulting policies. evorew spreads w_t on a
+log scale (`SearchConfig.t_scale = "log"`: 1-100 s around a 10 s baseline, where this task's
+optimum moves; `"additive"` is the paper's literal form). Here: a 2 x 2 grid with
 a tiny budget (`evorew.search.loop.run_grid`), automatic labels
 (`evorew.pipeline.label_run`) and the weight -> skill map (`evorew.record.figures`).
 `paper_repro/run.py --profile paper` runs the full experiment.""",
@@ -152,7 +154,7 @@ OVERRIDES = [
 ]
 config = load_config(SearchConfig, None, OVERRIDES)
 run_dir = Path(tempfile.mkdtemp(prefix="evorew-grid-")) / "run"
-print(config.baseline, "sigma_t", config.sigma_t, "sigma_e", config.sigma_e)""",
+print(config.baseline, config.t_scale, "sigma_t", config.sigma_t, "sigma_e", config.sigma_e)""",
     ),
     (
         "code",

@@ -31,7 +31,7 @@ def test_the_demo_runs_end_to_end_and_names_the_weights_of_each_skill(demo):
     assert "skills found, with the weights each came from" in printed
     for label in set(cands["label"]):
         assert label in printed
-    assert "w_t 7" in printed and "w_t 1" in printed
+    assert "w_t 100" in printed and "w_t 1" in printed
     assert (out / "report" / "report.html").is_file()
 
 

@@ -209,7 +209,8 @@ def test_a_committed_result_agrees_with_its_tables_and_report(name):
     for key in again:
         assert _same(again[key], saved[key]), key
     n_seeds = cands["seed"].nunique()
-    assert len(cands) == 25 * n_seeds and set(cands["w_t"].round(6)) == {1.0, 2.5, 4.0, 5.5, 7.0}
+    assert len(cands) == 25 * n_seeds  # the 5 x 5 grid, whichever scale spread its w_t
+    assert cands["w_t"].round(6).nunique() == 5 and cands["w_e"].round(6).nunique() == 5
     assert n_seeds == (3 if name == "paper" else 1)
     done = cands[cands["status"] == "done"]
     assert set(episodes["candidate"]) == set(done["candidate"])

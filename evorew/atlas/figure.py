@@ -41,6 +41,17 @@ def _edges(v: np.ndarray) -> np.ndarray:
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
+def _geometric(v: np.ndarray) -> bool:
+    """``v`` is a geometric progression that is not an arithmetic one (a log-scale w_t axis,
+    ``evorew.atlas.weights.lattice``)."""
+    if len(v) < 3 or not np.all(np.isfinite(v)) or np.any(v <= 0):
+        return False
+    steps = np.diff(np.log(v))
+    return bool(
+        np.allclose(steps, steps[0], rtol=1e-4) and not np.allclose(np.diff(v), v[1] - v[0])
+    )
+
+
 def atlas_map_figure(
     candidates: pd.DataFrame,
     grid_points: list[tuple[float, float]] | None = None,
@@ -73,9 +84,10 @@ def atlas_map_figure(
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     cmap = ListedColormap([colours[n] for n in names])
+    log_t = _geometric(wt)
     ax.pcolormesh(
         _edges(we),
-        _edges(wt),
+        np.exp(_edges(np.log(wt))) if log_t else _edges(wt),
         np.ma.masked_invalid(cells),
         cmap=cmap,
         vmin=-0.5,
@@ -106,6 +118,8 @@ def atlas_map_figure(
             zorder=3,
             label="grid point",
         )
+    if log_t:
+        ax.set_yscale("log")
     ax.set_xlabel("effort weight $w_e$")
     ax.set_ylabel("time weight $w_t$ [s]")
     ax.set_title(title)

@@ -53,7 +53,8 @@ def config_of(store: RunStore) -> AtlasConfig:
     """The :class:`AtlasConfig` saved in an atlas run's run.json."""
     if store.meta.get("mode") != MODE:
         raise ValueError(f"{store.path} is a {store.meta.get('mode')!r} run, not an atlas run")
-    return from_parts(store.meta["config"], store.meta.get("atlas", {}))
+    # a run saved before t_scale existed mutated w_t additively (SearchConfig.from_saved)
+    return from_parts({"t_scale": "additive", **store.meta["config"]}, store.meta.get("atlas", {}))
 
 
 def load_atlas(run: str | os.PathLike) -> tuple[Checkpoint, Box]:

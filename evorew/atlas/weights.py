@@ -4,7 +4,10 @@ The box is the grid's: per mutated weight, from its smallest to its largest grid
 (:func:`evorew.search.mutation.make_grid`, bound rule applied), so the atlas maps exactly the
 region the grid samples. A weight enters the networks normalised, ``u = 2 (w - lo) / (hi - lo)
 - 1`` (the box is [-1, 1]; a Gaussian draw beyond the box lies beyond it), and an axis of zero
-width (sigma 0) normalises to 0.
+width (sigma 0) normalises to 0. Where the grid spreads w_t on a log scale (``t_scale =
+"log"``), the w_t axis is logarithmic throughout: it is normalised in ``log w_t``, the lattice's
+w_t are geometric and the box draws are log-uniform, so that each decade gets as many points
+and draws as the grid gives it.
 """
 
 from __future__ import annotations
@@ -27,12 +30,16 @@ class Box:
     t_hi: float
     e_lo: float
     e_hi: float
+    t_log: bool = False
+    """The w_t axis is logarithmic (the grid's ``t_scale = "log"``)."""
 
     def normalise(self, w_t, w_e) -> np.ndarray:
         """[..., 2] normalised (u_t, u_e) of weights ``w_t``, ``w_e`` (broadcast together)."""
-        t, e = np.broadcast_arrays(
-            _unit(w_t, self.t_lo, self.t_hi), _unit(w_e, self.e_lo, self.e_hi)
-        )
+        if self.t_log:
+            u_t = _unit(np.log(w_t), np.log(self.t_lo), np.log(self.t_hi))
+        else:
+            u_t = _unit(w_t, self.t_lo, self.t_hi)
+        t, e = np.broadcast_arrays(u_t, _unit(w_e, self.e_lo, self.e_hi))
         return np.stack([t, e], axis=-1).astype(np.float32)
 
     def to_dict(self) -> dict[str, float]:
@@ -49,7 +56,14 @@ def _unit(w, lo: float, hi: float) -> np.ndarray:
 def grid_box(config: SearchConfig) -> Box:
     """The box spanned by the grid of ``config`` (its 25 points for the default z-scores)."""
     g = config.grid()
-    return Box(config.baseline.w_a, min(g.w_t), max(g.w_t), min(g.w_e), max(g.w_e))
+    return Box(
+        config.baseline.w_a,
+        min(g.w_t),
+        max(g.w_t),
+        min(g.w_e),
+        max(g.w_e),
+        t_log=config.t_scale == "log",
+    )
 
 
 def grid_points(config: SearchConfig) -> list[tuple[int, int, RewardWeights]]:
@@ -66,7 +80,7 @@ def sample(
     ``gaussian``: the paper's mutation of the baseline (:func:`~evorew.search.mutation.mutate`:
     ``w = baseline + N(0, sigma^2)`` per weight, w_t log-normal with ``t_scale = "log"``, the
     bound rule moving a value back into ``w_t >= min_w_t``, ``w_e >= 0``); ``box``: uniform
-    over ``box``.
+    over ``box`` (log-uniform in w_t on a log axis).
     """
     if n < 0:
         raise ValueError(f"n must be >= 0, got {n}")
@@ -86,7 +100,10 @@ def sample(
     elif sampling == "box":
         u = rng.random((n, 2))
         out[:, 0] = box.w_a
-        out[:, 1] = box.t_lo + u[:, 0] * (box.t_hi - box.t_lo)
+        if box.t_log:
+            out[:, 1] = box.t_lo * (box.t_hi / box.t_lo) ** u[:, 0]
+        else:
+            out[:, 1] = box.t_lo + u[:, 0] * (box.t_hi - box.t_lo)
         out[:, 2] = box.e_lo + u[:, 1] * (box.e_hi - box.e_lo)
     else:
         raise ValueError(f"sampling must be 'gaussian' or 'box', got {sampling!r}")
@@ -107,10 +124,11 @@ class LatticePoint:
 
 
 def lattice(box: Box, n: int) -> list[LatticePoint]:
-    """``n x n`` points evenly over ``box`` (both ends included), w_t-major."""
+    """``n x n`` points evenly over ``box`` (both ends included; w_t geometric on a log axis),
+    w_t-major."""
     if n < 2:
         raise ValueError(f"a lattice needs at least 2 points per axis, got {n}")
-    ts = np.linspace(box.t_lo, box.t_hi, n)
+    ts = np.geomspace(box.t_lo, box.t_hi, n) if box.t_log else np.linspace(box.t_lo, box.t_hi, n)
     es = np.linspace(box.e_lo, box.e_hi, n)
     return [
         LatticePoint(i, j, RewardWeights(box.w_a, float(t), float(e)))

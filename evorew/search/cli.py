@@ -220,7 +220,7 @@ def cmd_resume(args: argparse.Namespace) -> int:
         store = RunStore.open(args.run, check_table=False)  # resume repairs a damaged table
         if store.meta["mode"] == "atlas":
             return _resume_atlas(args)
-        config = from_dict(SearchConfig, store.meta["config"])
+        config = SearchConfig.from_saved(store.meta["config"])
         budget = None
         if args.overrides:
             bad = [o for o in args.overrides if not o.strip().startswith("budget.")]

@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
+from evorew.config import from_dict
 from evorew.pour.config import TaskConfig
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.reward import RewardWeights
 from evorew.search.mutation import T_SCALES, Grid, make_grid
 
 RULES = ("reflect", "clip")
+#: ln(10) / 2: a log-scale sigma_t whose grid z = -2..2 spans a decade either side of the baseline.
+LOG_DECADE_HALF = math.log(10.0) / 2
 SELECTIONS = ("novelty", "uniform", "elitist")
 EXECUTORS = ("local", "ray")
 BACKENDS = ("ppo", "fake")
@@ -55,12 +59,18 @@ class SearchConfig:
 
     baseline: RewardWeights = RewardWeights()
     """Baseline reward weights; w_a stays fixed, w_t and w_e are mutated."""
-    sigma_t: float = 1.5
-    """Standard deviation of the w_t mutation: seconds (``t_scale = "additive"``) or natural-log
-    units (``"log"``: 1.15 spreads the 5 x 5 grid's w_t over 1/10 to 10 x the baseline)."""
-    t_scale: str = "additive"
-    """How w_t is mutated: ``additive``, the paper's ``w_t + N(0, sigma_t^2)``, or ``log``,
-    ``w_t * exp(N(0, sigma_t^2))``, Gaussian noise on log w_t (``evorew.search.mutation``)."""
+    sigma_t: float = LOG_DECADE_HALF
+    """Standard deviation of the w_t mutation: natural-log units (``t_scale = "log"``, the
+    default: ln(10) / 2 = 1.15 spreads the 5 x 5 grid's w_t over 1/10 to 10 x the baseline,
+    1, 3.2, 10, 32 and 100 s) or seconds (``"additive"``)."""
+    t_scale: str = "log"
+    """How w_t is mutated: ``log``, ``w_t * exp(N(0, sigma_t^2))``, Gaussian noise on log w_t,
+    or ``additive``, the paper's literal ``w_t + N(0, sigma_t^2)`` (``evorew.search.mutation``).
+    The default is ``log`` because w_t is a time scale: on this task the return-optimal pour
+    moves between w_t of about 1 s and 100 s, and an additive Gaussian around the baseline
+    either stays on the flat part (the first grid, 1-7 s around 4 s, where every w_t prefers the
+    arm's fastest useful pour) or crosses zero (BENCHMARKS.md, "Session 9"). Runs saved before
+    this key existed were additive, and read back so (:meth:`from_saved`)."""
     sigma_e: float = 0.25
     """Standard deviation of the w_e mutation."""
     grid_z: tuple[float, ...] = (-2.0, -1.0, 0.0, 1.0, 2.0)
@@ -193,6 +203,15 @@ class SearchConfig:
         )
         object.__setattr__(self, "grid_z", tuple(float(z) for z in self.grid_z))
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
+
+    @classmethod
+    def from_saved(cls, saved: dict) -> SearchConfig:
+        """The config a run saved in run.json. A run saved before ``t_scale`` existed mutated
+        w_t additively (the default was then ``additive`` with sigma_t in seconds), so a saved
+        config without the key reads back ``additive``, not today's default."""
+        saved = dict(saved)
+        saved.setdefault("t_scale", "additive")
+        return from_dict(cls, saved)
 
     def grid(self) -> Grid:
         """The structured grid of these settings (baseline, sigmas, z-scores, bound rule)."""

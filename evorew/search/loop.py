@@ -343,7 +343,7 @@ def resume(
             " (evorew.atlas.run.resume_atlas)"
         )
     with store.driving():
-        config = from_dict(SearchConfig, store.meta["config"])
+        config = SearchConfig.from_saved(store.meta["config"])
         if budget is not None:
             changes["budget"] = to_dict(budget)
         if changes:

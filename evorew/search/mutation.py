@@ -118,7 +118,12 @@ def grid_values(
     with the bound rule applied."""
     values, adjustments = [], []
     for zk in z:
-        raw = baseline * np.exp(float(zk) * sigma) if log else baseline + float(zk) * sigma
+        # log: to 12 digits, so that 10 s * exp(-2 ln(10) / 2) is the 1 s it stands for
+        raw = (
+            float(f"{baseline * np.exp(float(zk) * sigma):.12g}")
+            if log
+            else baseline + float(zk) * sigma
+        )
         v, adj = apply_bound(raw, lo, rule, weight, f"grid z={zk}")
         values.append(v)
         if adj is not None:

@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from evorew.config import from_dict
 from evorew.reward import WEIGHT_NAMES
 from evorew.search.config import SearchConfig
 from evorew.search.store import LABELS_FILE, RunStore, StoreError, read_parquet
@@ -159,7 +158,7 @@ def rebuild_table(store: RunStore) -> tuple[pd.DataFrame, dict[str, Any]]:
     :class:`RepairReport` fields ``from_rows``, ``from_files``, ``replanned``, ``reset``)."""
     from evorew.search.plan import plan_grid
 
-    config = from_dict(SearchConfig, store.meta["config"])
+    config = SearchConfig.from_saved(store.meta["config"])
     plan: dict[str, tuple[int, dict]] = {}
     if store.meta["mode"] == "grid":
         plan = {r["candidate"]: (i, r) for i, r in enumerate(plan_grid(config)[0])}

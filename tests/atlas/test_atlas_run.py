@@ -103,7 +103,9 @@ def test_the_lattice_is_evaluated_labelled_and_mapped(run, capsys):
     t = RunStore.open(path).candidates()
     assert len(t) == 9 and (t["status"] == "done").all() and (t["source"] == "atlas").all()
     assert sorted(zip(t["grid_i"], t["grid_j"])) == [(i, j) for i in range(3) for j in range(3)]
-    assert sorted(t["w_t"].unique()) == [1.0, 4.0, 7.0] and t["baseline"].sum() == 1
+    assert (
+        sorted(t["w_t"].unique()) == pytest.approx([1.0, 10.0, 100.0]) and t["baseline"].sum() == 1
+    )
     ck = Checkpoint.load(RunStore.open(path).checkpoint_path("atlas_t00_e02"))
     assert ck.obs_dim == load_atlas(path)[0].obs_dim - 2
     assert ck.weights.tolist() == pytest.approx([10.0, 1.0, 1.0])

@@ -64,6 +64,10 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
     ]
     for o in [*TINY, "grid_z=[-1.0, 1.0]"]:
         args += ["--set", o]
+    with pytest.raises(SystemExit, match="not the atlas config's grid"):
+        bench.main(args)  # the folder holds the first grid's weights, the config is log-scale
+    for o in ("t_scale=additive", "baseline.w_t=4.0", "sigma_t=1.5"):
+        args += ["--set", o]
     assert bench.main(args) == 0
     f = json.loads((out / "findings.json").read_text())
     assert f["points"] == 4 and f["grid"]["env_steps"] == 8000 and f["grid"]["commit"] == "abc123"

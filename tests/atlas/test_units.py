@@ -28,10 +28,12 @@ from evorew.search.plan import plan_generation
 from evorew.search.table import empty_table, make_rows
 
 BOX = Box(10.0, 1.0, 7.0, 0.0, 1.0)
+#: The first grid: w_t additive around 4 s (the box BOX), for the linear-axis tests.
+ADDITIVE = SearchConfig(baseline=RewardWeights(w_t=4.0), sigma_t=1.5, t_scale="additive")
 
 
 def test_the_box_is_the_grids_and_normalises_to_minus_one_one():
-    cfg = SearchConfig()
+    cfg = ADDITIVE
     assert grid_box(cfg) == BOX  # baseline 4 +- 2 * 1.5 s, 0.5 +- 2 * 0.25
     u = BOX.normalise(np.array([1.0, 4.0, 7.0, 10.0]), np.array([0.0, 0.5, 1.0, 0.25]))
     np.testing.assert_allclose(u, [[-1, -1], [0, 0], [1, 1], [2, -0.5]], atol=1e-6)
@@ -40,21 +42,38 @@ def test_the_box_is_the_grids_and_normalises_to_minus_one_one():
 
 
 def test_gaussian_draws_are_the_papers_mutation_and_box_draws_fill_the_box():
-    cfg = SearchConfig(sigma_t=3.0)  # wide enough that the bound rule acts
+    cfg = SearchConfig(
+        baseline=RewardWeights(w_t=4.0), sigma_t=3.0, t_scale="additive"
+    )  # wide enough that the bound rule acts
     got = sample(cfg, grid_box(cfg), "gaussian", np.random.default_rng(7), 500)
     rng = np.random.default_rng(7)
     want = [mutate(cfg.baseline, 3.0, 0.25, rng, "reflect", 0.1)[0].as_array() for _ in range(500)]
     np.testing.assert_allclose(got, np.array(want), rtol=1e-6)
     assert (got[:, 1] >= 0.1).all() and (got[:, 2] >= 0).all() and (got[:, 0] == 10).all()
-    box = sample(SearchConfig(), BOX, "box", np.random.default_rng(1), 2000)
+    box = sample(ADDITIVE, BOX, "box", np.random.default_rng(1), 2000)
     assert box[:, 1].min() >= 1 and box[:, 1].max() <= 7 and box[:, 2].max() <= 1
     assert abs(box[:, 1].mean() - 4) < 0.15 and abs(box[:, 2].std() - 1 / 12**0.5) < 0.02
     with pytest.raises(ValueError, match="sampling"):
-        sample(SearchConfig(), BOX, "sobol", np.random.default_rng(0), 1)
+        sample(ADDITIVE, BOX, "sobol", np.random.default_rng(0), 1)
+
+
+def test_a_log_scale_grid_gives_the_atlas_a_log_w_t_axis():
+    cfg = SearchConfig()  # the default: w_t = 10 s * exp(z ln(10) / 2), 1-100 s
+    box = grid_box(cfg)
+    assert box.t_log and (box.t_lo, box.t_hi) == pytest.approx((1.0, 100.0))
+    u = box.normalise(np.array([1.0, 10.0, 100.0]), 0.5)[:, 0]
+    np.testing.assert_allclose(u, [-1, 0, 1], atol=1e-6)  # the baseline in the middle
+    pts = lattice(box, 5)
+    ts = sorted({p.weights.w_t for p in pts})
+    np.testing.assert_allclose(ts, [1, 10**0.5, 10, 10**1.5, 100], rtol=1e-9)  # the grid's
+    draws = sample(cfg, box, "box", np.random.default_rng(3), 4000)[:, 1]
+    assert 1 <= draws.min() and draws.max() <= 100
+    assert abs(np.mean(draws < 10) - 0.5) < 0.03  # a decade each side gets half the draws
+    assert Box(**{k: v for k, v in box.to_dict().items() if k != "t_log"}).t_log is False
 
 
 def test_the_dense_lattice_spans_the_grids_box_and_marks_the_baseline():
-    cfg = SearchConfig()
+    cfg = ADDITIVE
     pts = lattice(grid_box(cfg), 11)
     assert len(pts) == 121 and pts[0].candidate == "atlas_t00_e00"
     have = {(round(p.weights.w_t, 9), round(p.weights.w_e, 9)) for p in pts}
@@ -191,6 +210,21 @@ def test_boundaries_are_the_midpoints_of_differing_neighbours():
     assert len(find_boundaries(t)) == 4
 
 
+def test_a_log_scale_lattice_is_mapped_on_a_log_w_t_axis():
+    labels = [["base pour", "base pour", "no policy"]] * 2 + [["slow pour"] * 3]
+    pts = lattice(grid_box(SearchConfig()), 3)  # w_t 1, 10, 100 s
+    rows = _rows(pts, RewardWeights(), 0)
+    t = make_rows(rows)
+    t["status"], t["source"] = "done", "atlas"
+    t["label"] = [labels[r["grid_i"]][r["grid_j"]] for r in rows]
+    t["label_class"] = ["none" if x == "no policy" else "original" for x in t["label"]]
+    ax = atlas_map_figure(t).axes[0]
+    assert ax.get_yscale() == "log"
+    lo, hi = ax.get_ylim()  # cells centred on their weights: a half decade beyond each end
+    assert lo == pytest.approx(10**-0.5, rel=1e-6) and hi == pytest.approx(10**2.5, rel=1e-6)
+    assert atlas_map_figure(_labelled(labels)).axes[0].get_yscale() == "linear"
+
+
 def test_the_filled_map_draws_a_labelled_lattice():
     t = _labelled([["base pour", "no policy"], ["slow pour", "no policy"]])
     fig = atlas_map_figure(t, grid_points=[(4.0, 0.5)])
@@ -211,7 +245,7 @@ def test_explore_starts_at_the_given_weights_after_the_baseline():
     cfg = SearchConfig(population=5, start_weights=((2.0, 0.25), (5.0, 0.75)))
     rows, _ = plan_generation(cfg, 0, empty_table(), {})
     w = [(r["w_t"], r["w_e"]) for r in rows]
-    assert w[:3] == [(4.0, 0.5), (2.0, 0.25), (5.0, 0.75)] and rows[0]["baseline"]
+    assert w[:3] == [(10.0, 0.5), (2.0, 0.25), (5.0, 0.75)] and rows[0]["baseline"]
     assert w[3] != (2.0, 0.25) and w[4] != (5.0, 0.75)  # then mutations of them
     assert from_dict(SearchConfig, to_dict(cfg)) == cfg  # saved in run.json and read back
     with pytest.raises(ValueError, match="start_weights"):
@@ -242,7 +276,7 @@ def test_the_settings_load_from_a_grid_profile_with_an_atlas_section(tmp_path):
     cfg = load_atlas_config(f, ["atlas.sampling=box"])
     assert cfg.atlas == AtlasSettings(lattice=5, sampling="box")
     assert cfg.search.grid_z == (-1.0, 1.0) and cfg.search.ppo.total_env_steps == 8192
-    assert grid_box(cfg.search) == Box(10.0, 2.5, 5.5, 0.25, 0.75)
+    assert grid_box(cfg.search) == Box(10.0, 3.16227766017, 31.6227766017, 0.25, 0.75, True)
 
 
 def _atlas_run(path, labels: list[list[str]]):
@@ -275,7 +309,7 @@ def test_explore_from_atlas_starts_at_its_boundaries(tmp_path, capsys):
     assert main(args) == 0
     t = RunStore.open(out).candidates()
     w = [(r.w_t, r.w_e) for r in t.itertuples()]
-    assert w[:3] == [(4.0, 0.5), (1.0, 0.5), (4.0, 1.0)]  # baseline, then the two boundaries
+    assert w[:3] == [(10.0, 0.5), (1.0, 0.5), (4.0, 1.0)]  # baseline, then the two boundaries
     assert RunStore.open(out).meta["config"]["start_weights"] == [[1.0, 0.5], [4.0, 1.0]]
     _atlas_run(tmp_path / "flat", [["a", "a"], ["a", "a"]])
     args[2], args[4] = str(tmp_path / "flat"), str(tmp_path / "explore2")

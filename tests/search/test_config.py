@@ -7,6 +7,7 @@ import dataclasses
 import pytest
 
 from evorew.config import ConfigError, from_dict, load_config, parse_value, to_dict
+from evorew.reward import RewardWeights
 from evorew.search.config import SearchConfig
 
 
@@ -95,3 +96,18 @@ def test_a_partial_section_keeps_the_fields_preset_default():
     cfg = load_config(SearchConfig, None, ["ppo.total_env_steps=4096"])
     assert cfg.ppo.envs_per_member == POUR_BASELINE.envs_per_member
     assert cfg.ppo.lr == POUR_BASELINE.lr and cfg.ppo.total_env_steps == 4096
+
+
+def test_the_default_grid_spans_a_decade_either_side_of_a_10_s_baseline():
+    g = SearchConfig().grid()
+    assert g.w_t == (1.0, 3.16227766017, 10.0, 31.6227766017, 100.0)
+    assert g.w_e == (0.0, 0.25, 0.5, 0.75, 1.0) and g.adjustments == ()
+
+
+def test_a_run_saved_before_t_scale_existed_reads_back_additive():
+    old = to_dict(SearchConfig(baseline=RewardWeights(w_t=4.0), sigma_t=1.5))
+    del old["t_scale"]  # run.json of a run made before the key existed
+    cfg = SearchConfig.from_saved(old)
+    assert cfg.t_scale == "additive" and cfg.grid().w_t == (1.0, 2.5, 4.0, 5.5, 7.0)
+    saved = to_dict(SearchConfig())
+    assert SearchConfig.from_saved(saved) == SearchConfig()  # a new run keeps its log scale

@@ -21,7 +21,9 @@ def test_grid_trains_every_configuration_per_seed(tmp_path, small_grid):
     df = store.candidates()
     assert len(df) == 18 and (df["status"] == "done").all()
     grid = store.meta["grid"]
-    assert grid["w_t"] == [4.0 - 1.5, 4.0, 4.0 + 1.5] and grid["w_e"] == [0.25, 0.5, 0.75]
+    s = np.log(10) / 2  # the default log scale: 10 s * exp(z sigma_t), z = -1, 0, 1
+    assert grid["w_t"] == [float(f"{10 * np.exp(-s):.12g}"), 10.0, float(f"{10 * np.exp(s):.12g}")]
+    assert grid["w_e"] == [0.25, 0.5, 0.75]
     for _, r in df.iterrows():
         assert r["candidate"] == f"grid_t{r['grid_i']}_e{r['grid_j']}_s{[0, 1].index(r['seed'])}"
         assert (r["w_t"], r["w_e"], r["w_a"]) == (
@@ -76,7 +78,7 @@ def test_explore_is_deterministic_inherits_and_respects_generations(tmp_path):
     pd.testing.assert_frame_equal(comparable(a), comparable(b))
     assert len(a) == 12 and list(a["generation"]) == [0] * 4 + [1] * 4 + [2] * 4
     g0 = a[a["generation"] == 0]
-    assert (g0.iloc[0]["w_t"], g0.iloc[0]["w_e"]) == (4.0, 0.5) and (g0["parent"] == "").all()
+    assert (g0.iloc[0]["w_t"], g0.iloc[0]["w_e"]) == (10.0, 0.5) and (g0["parent"] == "").all()
     rows = a.set_index("candidate")
     later = a[a["generation"] > 0]
     assert (later["parent"] != "").all()
