@@ -35,6 +35,7 @@ from evorew.config import to_dict
 from evorew.io import atomic_write_bytes
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.reward import RewardWeights
+from evorew.search.config import saved_defaults
 from evorew.search.executors import summarise_records
 from evorew.search.loop import physics_threads
 from evorew.search.store import RunStore, frame_to_parquet_bytes, read_parquet
@@ -53,8 +54,7 @@ def config_of(store: RunStore) -> AtlasConfig:
     """The :class:`AtlasConfig` saved in an atlas run's run.json."""
     if store.meta.get("mode") != MODE:
         raise ValueError(f"{store.path} is a {store.meta.get('mode')!r} run, not an atlas run")
-    # a run saved before t_scale existed mutated w_t additively (SearchConfig.from_saved)
-    return from_parts({"t_scale": "additive", **store.meta["config"]}, store.meta.get("atlas", {}))
+    return from_parts(saved_defaults(store.meta["config"]), store.meta.get("atlas", {}))
 
 
 def load_atlas(run: str | os.PathLike) -> tuple[Checkpoint, Box]:

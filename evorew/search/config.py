@@ -53,6 +53,12 @@ class FakeBackendConfig:
     """Control steps per fake evaluation episode."""
 
 
+def saved_defaults(saved: dict) -> dict:
+    """``saved`` (a run.json config) with the values its keys had before they existed: a run
+    saved before ``t_scale`` mutated w_t additively."""
+    return {"t_scale": "additive", **saved}
+
+
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
     """A reward-mutation experiment: what is mutated, how candidates are trained and evaluated."""
@@ -209,9 +215,7 @@ class SearchConfig:
         """The config a run saved in run.json. A run saved before ``t_scale`` existed mutated
         w_t additively (the default was then ``additive`` with sigma_t in seconds), so a saved
         config without the key reads back ``additive``, not today's default."""
-        saved = dict(saved)
-        saved.setdefault("t_scale", "additive")
-        return from_dict(cls, saved)
+        return from_dict(cls, saved_defaults(saved))
 
     def grid(self) -> Grid:
         """The structured grid of these settings (baseline, sigmas, z-scores, bound rule)."""
