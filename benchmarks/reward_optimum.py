@@ -16,7 +16,9 @@ fill, stream duration (first particle out to the target in the container) and ef
 the fit ``credit ~ 1 - k / stream`` over the paces up to the knee (how much accuracy a longer
 stream buys, and so from which w_t a slower pour pays); then, per weight pair, the
 return-optimal pace and its stream duration, and whether not pouring at all beats every pour
-(``none``). Required by the task (issue "Make the weights matter"): mean
+(``none``); and the share of the optimal pour's episodes that the rubric calls accurate
+(0.8-1.3 x the target), so that a policy failing that check is known to miss the reward's
+optimum rather than to follow it. Required by the task (issue "Make the weights matter"): mean
 credited accuracy <= 0.85 at the fastest pace and >= 0.93 at the slowest; the fill's spread
 grows with pace; for every w_e the optimal stream at the grid's largest w_t lasts >= 1.5x that
 at its smallest (the issue asked for w_t = 7 s against 1 s, the ends of the first grid; the
@@ -35,6 +37,7 @@ import time
 
 import numpy as np
 
+from evorew.behaviour.rubric import ACCURATE
 from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour import actions
 from evorew.pour.batch import BatchEnv
@@ -206,6 +209,7 @@ def main() -> None:
     print("\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s)")
     print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in w_ts))
     streams = {}
+    accurate = []
     for we in w_es:
         cells = []
         for wt in w_ts:
@@ -219,8 +223,17 @@ def main() -> None:
                 streams[we, wt] = np.nan
             else:
                 streams[we, wt] = float(np.nanmedian(r["stream"][k]))
+                fill = r["fill"][k]
+                accurate.append(np.mean((fill >= ACCURATE[0]) & (fill <= ACCURATE[1])))
                 cells.append(f"{w_best:5.2f} ({streams[we, wt]:4.2f})")
         print(f"{we:9.2f} | " + " | ".join(f"{c:>13}" for c in cells))
+    if accurate:
+        # item 3's rubric asks >= 8 of 10 episodes accurate: the reward's optimum must allow it
+        print(
+            f"\nepisodes of the return-optimal pour at {ACCURATE[0]}-{ACCURATE[1]} x the target "
+            f"(the rubric's accuracy), over the weight pairs: {min(accurate):.2f}-"
+            f"{max(accurate):.2f}"
+        )
     if len(w_ts) >= 2:
         lo, hi = min(w_ts), max(w_ts)
         ratios = [streams[we, hi] / streams[we, lo] for we in w_es]

@@ -98,9 +98,15 @@ class ReturnRecorder:
 
 def evorew_config(steps: int, init_log_std: float, baseline: bool = False) -> PPOConfig:
     """evorew's PPO for this comparison: defaults except E, T, epochs, minibatches, log-std;
-    with ``baseline`` the settings that learn the pour (``POUR_BASELINE``: 32 x 128, lr 1e-4)."""
+    with ``baseline`` the settings that learn the pour (``POUR_BASELINE``: 32 x 128, lr 1e-4),
+    less its asymmetric critic, which SB3's PPO does not have."""
     if baseline:
-        return dataclasses.replace(POUR_BASELINE, total_env_steps=steps, init_log_std=init_log_std)
+        return dataclasses.replace(
+            POUR_BASELINE,
+            total_env_steps=steps,
+            init_log_std=init_log_std,
+            privileged_critic=False,
+        )
     return PPOConfig(
         envs_per_member=ENVS,
         rollout_steps=ROLLOUT,

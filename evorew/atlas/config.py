@@ -11,7 +11,7 @@ reader of a run understands it) and the atlas part as run.json's ``atlas``.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -100,7 +100,14 @@ def split(data: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def from_parts(search: dict[str, Any], atlas: dict[str, Any]) -> AtlasConfig:
-    """The config of plain dicts (run.json's ``config`` and ``atlas``)."""
+    """The config of plain dicts (run.json's ``config`` and ``atlas``).
+
+    The grid's learner (``POUR_BASELINE``) has an asymmetric critic; the atlas's critic is
+    conditioned on the weights instead and sees the observation only, so an atlas config that
+    does not set ``ppo.privileged_critic`` gets ``false``."""
+    ppo = search.get("ppo", {})
+    if isinstance(ppo, Mapping) and "privileged_critic" not in ppo:
+        search = {**search, "ppo": {**ppo, "privileged_critic": False}}
     s = from_dict(SearchConfig, search)
     a = from_dict(AtlasSettings, atlas, "atlas.")
     try:

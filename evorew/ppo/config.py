@@ -271,12 +271,16 @@ def _is_num(v: Any) -> bool:
 
 #: The hyper-parameters that learn the baseline pour from scratch, from upright
 #: (benchmarks/baseline_pour.py, BENCHMARKS.md): a large batch (32 envs x 128 steps per update)
-#: and a small learning rate keep advantage noise from drowning the pour signal; a small
-#: action noise (std 0.14) explores the pour for the first half of the run and is then annealed
-#: to std 0.011 by three quarters, while the learning rate is still a quarter of its start, so
-#: that the last quarter trains the deterministic policy that is evaluated and kept (the last
-#: one: a return earned under more noise says little about the mean); no discount (gamma = 1):
-#: an episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the
+#: and a small learning rate keep advantage noise from drowning the pour signal; an asymmetric
+#: critic (``privileged_critic``: it sees the liquid left, the drawn liquid and the slosh, which
+#: the policy does not) meters the pour (session 7: spill at w_t = 1 s from 0.44 to 0.09); a
+#: small action noise (std 0.14) explores the pour for the first 60 % of the run and is then
+#: annealed to std 0.011 by 85 %, at a constant learning rate, so that the policy can relearn
+#: the pour it loses with its noise (the weir flow is convex in the tilt, so a noisy pour runs
+#: more than its mean; session 9: at the baseline w_t = 10 s both seeds meet the rubric in
+#: 10/10 episodes, against 3/10 and 10/10 under a linear decay); the last policy is kept (a
+#: return earned under more noise says little about the mean); no discount (gamma = 1): an
+#: episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the
 #: only time preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would
 #: add a 4 s discount horizon of its own). 1.6M steps are 6,400 episodes of 10 s.
 POUR_BASELINE = PPOConfig(
@@ -286,10 +290,12 @@ POUR_BASELINE = PPOConfig(
     minibatches=4,
     gamma=1.0,
     lr=1e-4,
+    lr_schedule="constant",
+    privileged_critic=True,
     init_log_std=-2.0,
     final_log_std=-4.5,
-    anneal_start=0.5,
-    anneal_end=0.75,
+    anneal_start=0.6,
+    anneal_end=0.85,
     keep="last",
     total_env_steps=1_600_000,
 )

@@ -263,6 +263,7 @@ def test_explore_starts_at_the_given_weights_after_the_baseline():
         ("atlas.latice=5", "latice"),
         ("backend=fake", "real PPO backend"),
         ("atlas=3", "section 'atlas' must be a table"),
+        ("ppo.privileged_critic=true", "privileged_critic = true is not supported"),
     ],
 )
 def test_bad_settings_get_clear_errors(override, match):
@@ -277,6 +278,8 @@ def test_the_settings_load_from_a_grid_profile_with_an_atlas_section(tmp_path):
     assert cfg.atlas == AtlasSettings(lattice=5, sampling="box")
     assert cfg.search.grid_z == (-1.0, 1.0) and cfg.search.ppo.total_env_steps == 8192
     assert grid_box(cfg.search) == Box(10.0, 3.16227766017, 31.6227766017, 0.25, 0.75, True)
+    # the grid's learner has an asymmetric critic; the atlas's is conditioned on the weights
+    assert SearchConfig().ppo.privileged_critic and not cfg.search.ppo.privileged_critic
 
 
 def _atlas_run(path, labels: list[list[str]]):
