@@ -249,6 +249,8 @@ def test_a_committed_result_agrees_with_its_tables_and_report(name):
     original = done[done["label_class"] == "original"]
     ok = original["time_to_target_mean"].notna()
     rho = original.loc[ok, "w_t"].corr(original.loc[ok, "time_to_target_mean"], method="spearman")
+    if ok.sum() < 3:  # two points always rank-correlate +-1: the finding says n/a
+        rho = float("nan")
     assert _same(f["spearman_w_t_time_to_target"]["pooled"], float(rho))
     effort = episodes.groupby("candidate")["mean_effort"].mean()
     eff = done.set_index("candidate")["w_e"].to_frame().join(effort)
