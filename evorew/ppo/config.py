@@ -277,8 +277,8 @@ def _is_num(v: Any) -> bool:
 #: small action noise (std 0.14) explores the pour for the first 60 % of the run and is then
 #: annealed to std 0.011 by 85 %, at a constant learning rate, so that the policy can relearn
 #: the pour it loses with its noise (the weir flow is convex in the tilt, so a noisy pour runs
-#: more than its mean; session 9: at the baseline w_t = 10 s both seeds meet the rubric in
-#: 10/10 episodes, against 3/10 and 10/10 under a linear decay); the last policy is kept (a
+#: more than its mean; sessions 9-10: at the baseline w_t = 10 s seeds 0 and 1 meet the rubric
+#: in 10/10 episodes each, against 3/10 and 10/10 under a linear decay); the last policy is kept (a
 #: return earned under more noise says little about the mean); no discount (gamma = 1): an
 #: episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the
 #: only time preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would
