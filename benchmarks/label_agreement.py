@@ -1,7 +1,7 @@
 """Blind agreement of evorew's automatic labels with an independent rater, on learnt policies.
 
     python benchmarks/label_agreement.py build --runs runs/agreement_ft runs/agreement_drift \\
-        runs/agreement_scratch --quick paper_repro/results/quick --out BLIND_DIR
+        runs/agreement_scratch --quick paper_repro/results/quick-old-task --out BLIND_DIR
     python benchmarks/label_agreement.py compare [--rater benchmarks/label_agreement_rater.csv]
     python benchmarks/label_agreement.py relabel
 
@@ -41,8 +41,9 @@ ROOT = Path(__file__).resolve().parents[1]
 KEY = ROOT / "benchmarks" / "label_agreement" / "key.csv"
 #: Beside the key: the episode features of its trained policies, and each run's task.
 FEATURES, TASKS = "episodes.csv", "runs.json"
-#: The paper_repro export whose skill panels the key holds (``build --quick``).
-QUICK = ROOT / "paper_repro" / "results" / "quick"
+#: The paper_repro export whose skill panels the key holds (``build --quick``): the first quick
+#: result, learnt on the task before "Make the weights matter", kept for this key.
+QUICK = ROOT / "paper_repro" / "results" / "quick-old-task"
 RATER = ROOT / "benchmarks" / "label_agreement_rater.csv"
 EXPORT = ROOT / "paper_repro" / "export.py"
 #: The storyboard of a policy's first episode, kept in its candidate folder.

@@ -165,7 +165,7 @@ def test_resume_may_move_a_run_onto_ray(tmp_path, capsys):
 RESULTS = ROOT / "paper_repro" / "results"
 QUICK = RESULTS / "quick"
 #: The committed exports whose findings are recomputed here (each skipped until committed).
-EXPORTS = ("quick", "quick-new-task", "paper")
+EXPORTS = ("quick", "quick-old-task", "paper")
 
 
 def _script(name: str):

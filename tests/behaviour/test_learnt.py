@@ -16,8 +16,12 @@ from evorew.pour import zoo
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
 
-#: The learnt grid of the paper_repro "quick" profile, committed by the lead once trained.
-QUICK_RESULTS = Path(__file__).resolve().parents[2] / "paper_repro" / "results" / "quick"
+RESULTS = Path(__file__).resolve().parents[2] / "paper_repro" / "results"
+#: The learnt grids of the paper_repro "quick" profile: on this task, and the first one, learnt
+#: on the task before "Make the weights matter", whose near-misses (an underfill, a pour that
+#: shakes, a dosed top-up) are the learnt cases the labeller is held to here.
+LEARNT_GRIDS = ("quick", "quick-old-task")
+QUICK_RESULTS = RESULTS / "quick-old-task"
 EVAL_SEED = 12345
 
 
@@ -106,26 +110,27 @@ def test_the_shipped_speed_reference_is_current():
     assert model.speed.reference == ref
 
 
-def _quick_episodes_or_skip() -> tuple[pd.DataFrame, object]:
-    """The committed episode features of the quick profile's learnt grid
+def _quick_episodes_or_skip(folder: Path = QUICK_RESULTS) -> tuple[pd.DataFrame, object]:
+    """The committed episode features of a quick profile's learnt grid
     (``paper_repro/export.py``: ``episodes.csv``) and the task they ran on."""
     import json
 
-    path = QUICK_RESULTS / "episodes.csv"
+    path = folder / "episodes.csv"
     if not path.is_file():
-        pytest.skip(f"no learnt grid at {QUICK_RESULTS} yet (paper_repro run, quick profile)")
+        pytest.skip(f"no learnt grid at {folder} yet (paper_repro run, quick profile)")
     feats = pd.read_csv(path)
     if len(feats) == 0:
-        pytest.skip(f"{QUICK_RESULTS} has no evaluation episodes")
-    task = json.loads((QUICK_RESULTS / "findings.json").read_text())["provenance"].get("task")
+        pytest.skip(f"{folder} has no evaluation episodes")
+    task = json.loads((folder / "findings.json").read_text())["provenance"].get("task")
     return feats, task
 
 
 @pytest.mark.slow
-def test_the_learnt_grid_is_named_as_the_rubric_says():
+@pytest.mark.parametrize("grid", LEARNT_GRIDS)
+def test_the_learnt_grid_is_named_as_the_rubric_says(grid):
     """Every episode of the learnt grid that achieves the original task is a pour and no other
     is; a policy is a pour exactly when most of its episodes achieve the task."""
-    feats, task = _quick_episodes_or_skip()
+    feats, task = _quick_episodes_or_skip(RESULTS / grid)
     # the labels committed with the grid follow the rubric
     kept = feats["label"] != naming.EXCLUDED
     assert (
@@ -188,32 +193,27 @@ def test_learnt_near_misses_are_named_for_what_they_are(quick_labels):
 
 
 @pytest.mark.slow
-def test_the_committed_quick_labels_are_this_labellers(quick_labels):
-    """The labels committed with the quick grid are what this evorew's labeller gives from the
-    committed features: a change of the labeller is followed by a relabel of the export."""
-    _, committed, out, _ = quick_labels
-    assert (out["label"].to_numpy() == committed["label"].to_numpy()).all(), (
-        "the committed quick labels are stale: run "
-        "python paper_repro/export.py --relabel paper_repro/results/quick"
-    )
-
-
-@pytest.mark.slow
-def test_the_committed_labels_are_recomputed_identically_from_the_committed_features(tmp_path):
-    """The quick result's labels (episodes and policies) come out the same from its committed
-    features, fitted anew and through a saved and reloaded label model."""
+@pytest.mark.parametrize("grid", LEARNT_GRIDS)
+def test_the_committed_labels_are_recomputed_identically_from_the_committed_features(
+    tmp_path, grid
+):
+    """A quick result's labels (episodes and policies) come out the same from its committed
+    features, fitted anew and through a saved and reloaded label model: a change of the
+    labeller is followed by a relabel of the export."""
     from evorew.behaviour.model import LabelModel
 
-    feats, task = _quick_episodes_or_skip()
+    feats, task = _quick_episodes_or_skip(RESULTS / grid)
     committed = feats[["candidate", "label", "label_class"]]
     feats = feats.drop(columns=["label", "label_class"])
     model = fit_label_model(feats, task=task)
     out = model.apply(feats)
-    assert out["label"].tolist() == committed["label"].tolist()
-    assert out["label_class"].tolist() == committed["label_class"].tolist()
+    stale = f"the committed labels of {grid} are stale: run python paper_repro/export.py "
+    stale += f"--relabel paper_repro/results/{grid}"
+    assert out["label"].tolist() == committed["label"].tolist(), stale
+    assert out["label_class"].tolist() == committed["label_class"].tolist(), stale
     back = LabelModel.load(model.save(tmp_path / "quick.label"))
     pd.testing.assert_frame_equal(back.apply(feats), out)
-    cands = pd.read_csv(QUICK_RESULTS / "candidates.csv")
+    cands = pd.read_csv(RESULTS / grid / "candidates.csv")
     done = cands[cands["status"] == "done"].set_index("candidate")
     pol = policy_labels(out).set_index("candidate")
     assert pol.loc[done.index, "label"].tolist() == done["label"].tolist()
