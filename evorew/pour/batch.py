@@ -42,6 +42,8 @@ class BatchEnv:
       autoreset: reset finished simulations inside :meth:`step` (training); evaluators turn it
         off to read the final state.
       threads: physics threads of the batch backend (0: every CPU); results do not depend on it.
+      sleep: let the particles that are not in flight sleep (MuJoCo's per-tree sleeping,
+        :func:`let_particles_sleep`); results do not depend on it, only the step's cost.
     """
 
     def __init__(
@@ -52,6 +54,7 @@ class BatchEnv:
         backend: str = "batch",
         autoreset: bool = True,
         threads: int = 1,
+        sleep: bool = True,
     ):
         self.config = config or TaskConfig()
         self.model, self.layout, _ = scene.compile_scene(self.config)
@@ -61,6 +64,10 @@ class BatchEnv:
         self.model.body_gravcomp[lay.glass_body] = 1.0 + cfg.liquid_mass / float(
             self.model.body_mass[lay.glass_body]
         )
+        # a particle not poured waits, parked and weightless, until it is released
+        self.model.body_gravcomp[lay.particle_bodies] = 1.0
+        if sleep:
+            let_particles_sleep(self.model, lay)
         self._container_body = self.model.body("scale/base").id
         self._pan_body = self.model.body("scale/container").id
         self.sim = Simulator(self.model, lay, num_envs, backend, threads)
@@ -68,7 +75,6 @@ class BatchEnv:
         self.act_dim = actions.action_dim(cfg)
         self.control_dt = cfg.control_dt
         self.autoreset = autoreset
-        self._kin = None  # scratch MjData for forward kinematics at reset
         n = num_envs
         self.pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(cfg), n, self.control_dt)
         self.steps = np.zeros(n, dtype=np.int64)
@@ -107,30 +113,31 @@ class BatchEnv:
         """Start a new episode in simulations ``ids``, each drawn from its own seed and episode
         count (:meth:`episode_rng`); the others are untouched."""
         ids = np.asarray(ids, dtype=int)
-        if self._kin is None:
-            self._kin = mujoco.MjData(self.model)
         cfg, lay = self.config, self.layout
         draws = [_draw_episode(self.episode_rng(i), cfg) for i in ids]
         qpos = (
-            np.stack([initial_qpos(self.model, lay, cfg, d.rng, self._kin) for d in draws])
+            np.stack([initial_qpos(self.model, lay, cfg, d.rng) for d in draws])
             if len(ids)
             else np.zeros((0, self.model.nq))
         )
         fresh = actions.initial_command(qpos[:, lay.arm_qpos], cfg)
         self.command.restart(ids, fresh)
         ctrl = fresh.target_q if cfg.action_mode != "torque" else np.zeros((len(ids), 7))
-        self.sim.reset(ids, qpos, ctrl)
         if len(ids):
+            # the episode's container place and particle mass, given to the reset itself
             volume0 = np.array([d.liquid_mass for d in draws]) / liquid_lib.DENSITY
             shift = np.array([[d.container_dx, d.container_dy, 0.0] for d in draws])
             self.container_centre[ids] = self.geometry.container_centre + shift
-            self.sim.body_pos[ids, self._container_body] += shift
+            m, pb, k = self.model, lay.particle_bodies, len(ids)
+            body_pos = np.repeat(m.body_pos[None], k, axis=0)
+            body_pos[:, self._container_body] += shift
             pm = volume0 * liquid_lib.DENSITY / cfg.n_particles
-            pb = lay.particle_bodies
-            self.sim.body_mass[ids[:, None], pb] = pm[:, None]
-            inertia = 0.4 * pm * cfg.particle_radius**2
-            self.sim.body_inertia[ids[:, None], pb] = inertia[:, None, None]
-            self.sim.forward(ids)
+            body_mass = np.repeat(m.body_mass[None], k, axis=0)
+            body_mass[:, pb] = pm[:, None]
+            body_inertia = np.repeat(m.body_inertia[None], k, axis=0)
+            body_inertia[:, pb] = (0.4 * pm * cfg.particle_radius**2)[:, None, None]
+            fields = {"body_pos": body_pos, "body_mass": body_mass, "body_inertia": body_inertia}
+            self.sim.reset(ids, qpos, ctrl, fields)
             gpos, gmat = self.glass_pose()
             self.pourer.reset(
                 ids,
@@ -236,8 +243,14 @@ class BatchEnv:
         return self.sim.site_xpos[:, s].copy(), self.sim.site_xmat[:, s].reshape(-1, 3, 3).copy()
 
     def particle_pos(self) -> np.ndarray:
-        """[N, P, 3] particle world positions."""
-        return self.sim.qpos[:, self.layout.particle_qpos]
+        """[N, P, 3] particle world positions: the simulated ones of the poured particles, and
+        for the liquid still in the glass its spheres' slots in the glass as it stands now
+        (``Pourer.ghost_positions``; the simulation keeps those parked, :func:`pour_liquid`)."""
+        pos = self.sim.qpos[:, self.layout.particle_qpos]
+        ghosts = ~self.pourer.state.active
+        if ghosts.any():
+            pos[ghosts] = self.pourer.ghost_positions(*self.glass_pose())[ghosts]
+        return pos
 
     def normalised_torque(self) -> np.ndarray:
         """[N, 7] the servos' torques over their limits (on top of the gravity compensation)."""
@@ -413,26 +426,39 @@ def pour_liquid(
     glass_mat: np.ndarray,
 ) -> None:
     """One control step of the liquid on ``sim``'s arrays: release the spheres that left the
-    glass (contacts on, placed past the lip with the stream's velocity) and put the rest back
-    in their slots in the glass, moving with it."""
+    glass (contacts on, gravity on, placed past the lip with the stream's velocity). The rest
+    stay parked (:func:`evorew.pour.scene.park_positions`, weightless and without contacts):
+    the liquid in the glass is the pourer's volume, and its spheres' places in the glass are
+    computed when read (``BatchEnv.particle_pos``), so they cost the simulation nothing."""
     q, qd = layout.particle_qpos, layout.particle_dof
     rel = pourer.step(glass_pos, glass_mat, sim.qpos[:, q])
     if len(rel.sim):
+        bodies = layout.particle_bodies[rel.particle]
         sim.set_contacts(
             rel.sim,
             layout.particle_geoms[rel.particle],
-            layout.particle_bodies[rel.particle],
+            bodies,
             props.LIQUID_CONTYPE,
             props.LIQUID_CONAFFINITY,
         )
+        sim.body_gravcomp[rel.sim, bodies] = 0.0
+        # writing a sleeping body's state wakes it (MuJoCo's sleep)
         sim.qpos[rel.sim[:, None], q[rel.particle]] = rel.pos
         sim.qvel[rel.sim[:, None], qd[rel.particle]] = rel.vel
-    ghosts = ~pourer.state.active  # [N, P]
-    pos = pourer.ghost_positions(glass_pos, glass_mat)
-    vel = np.broadcast_to(pourer.state.vel[:, None, :], pos.shape)
-    sim_i, part_i = np.nonzero(ghosts)
-    sim.qpos[sim_i[:, None], q[part_i]] = pos[sim_i, part_i]
-    sim.qvel[sim_i[:, None], qd[part_i]] = vel[sim_i, part_i]
+
+
+def let_particles_sleep(model: mujoco.MjModel, layout: scene.Layout) -> None:
+    """Enable MuJoCo's sleeping (``mjENBL_SLEEP``) for the particles only: a particle at rest
+    (parked in waiting, or settled and frozen, :func:`freeze_settled`) drops out of the
+    physics pipeline, and is woken by the write of its state when it is released. Every other
+    kinematic tree (the arm with the glass, the scale) never sleeps. Without it, the 84 parked
+    particles' 252 slide joints cost more than the rest of the scene (``mj_step`` 2.2x slower
+    than with 24 particles, BENCHMARKS.md); asleep, they cost nothing, and every awake body
+    moves exactly as without sleeping (tested)."""
+    model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
+    model.tree_sleep_policy[:] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
+    trees = model.body_treeid[layout.particle_bodies]
+    model.tree_sleep_policy[trees] = int(mujoco.mjtSleepPolicy.mjSLEEP_ALLOWED)
 
 
 def freeze_settled(sim: Simulator, layout: scene.Layout, new: np.ndarray) -> None:
@@ -482,19 +508,13 @@ def initial_qpos(
     layout: scene.Layout,
     config: TaskConfig,
     rng: np.random.Generator,
-    kin: mujoco.MjData,
 ) -> np.ndarray:
-    """[nq] a randomised initial state: the home pose perturbed by ``init_joint_noise`` and the
-    particles stacked in the glass. ``kin`` is a scratch MjData for forward kinematics."""
+    """[nq] a randomised initial state: the home pose perturbed by ``init_joint_noise``, the
+    particles parked (the liquid starts in the glass as the pourer's volume)."""
     home = robot.Q_HOME.copy()
     home[6] -= config.init_tilt  # joint 7 turning down tips the glass towards the container
     q = np.clip(home + rng.normal(0.0, config.init_joint_noise, 7), robot.Q_MIN, robot.Q_MAX)
-    kin.qpos[layout.arm_qpos] = q
-    mujoco.mj_kinematics(model, kin)
-    gpos = kin.site_xpos[layout.glass_site]
-    gmat = kin.site_xmat[layout.glass_site].reshape(3, 3)
     qpos = model.qpos0.copy()
     qpos[layout.arm_qpos] = q
-    pourer = liquid_lib.Pourer(liquid_lib.LiquidModel.from_config(config), 1, 1.0)
-    qpos[layout.particle_qpos] = pourer.ghost_positions(gpos[None], gmat[None])[0]
+    qpos[layout.particle_qpos] = scene.park_positions(config.n_particles)
     return qpos

@@ -40,9 +40,11 @@ models the liquid *in the glass* as a volume and lets the particles take over on
   spheres into a physical body just past the deepest point of the lip, moving with the glass
   plus the stream's speed ``sqrt(g h)``. From then on it is ordinary MuJoCo contact physics: it
   falls, lands in the container (the scale weighs it), on the rim, or beside it.
-* **Ghosts.** Spheres still in the glass have no contacts (per-simulation ``contype`` 0) and are
-  placed every control step in the lowest slots of a lattice inside the glass (lowest along
-  ``-n``), so records, renderings and the outcome classes show the liquid where it is.
+* **Ghosts.** Spheres still in the glass are not simulated: the simulation keeps them parked,
+  weightless, without contacts and asleep (``evorew.pour.batch.pour_liquid``), and
+  :meth:`Pourer.ghost_positions` gives their places in the lowest slots of a lattice inside the
+  glass (lowest along ``-n``), so records, renderings and the outcome classes show the liquid
+  where it is.
 
 Everything here is numpy, vectorised over ``N`` simulations, and deterministic.
 """

@@ -209,6 +209,14 @@ def compile_scene(config: TaskConfig) -> tuple[mujoco.MjModel, Layout, Scene]:
     return physics.model._model, make_layout(scene, physics, config), scene
 
 
+def park_positions(n: int) -> np.ndarray:
+    """[n, 3] where the simulation keeps particles that are not poured (the liquid still in
+    the glass is a volume, :mod:`evorew.pour.liquid`): 3 m to the side of the table, 5 cm
+    apart, clear of everything (and without contacts). Their place in the glass is computed
+    for the records (``BatchEnv.particle_pos``), not simulated."""
+    return np.array([0.0, 3.0, 0.0]) + np.arange(n)[:, None] * [0.05, 0.0, 0.0]
+
+
 def make_layout(scene: Scene, physics: mjcf.Physics, config: TaskConfig) -> Layout:
     """The :class:`Layout` of ``scene`` compiled into ``physics`` (any dm_control physics)."""
     model = physics.model._model  # the raw mujoco.MjModel
@@ -221,8 +229,7 @@ def make_layout(scene: Scene, physics: mjcf.Physics, config: TaskConfig) -> Layo
     # Tare: the scale's z reading with an empty container, particles parked far away.
     data = mujoco.MjData(model)
     data.qpos[arm_qpos] = robot.Q_HOME
-    parked = np.arange(config.n_particles)[:, None] * [0.05, 0.0, 0.0]
-    data.qpos[particle_qpos] = np.array([0.0, 3.0, 0.0]) + parked
+    data.qpos[particle_qpos] = park_positions(config.n_particles)
     mujoco.mj_forward(model, data)
     links = [*scene.panda.bodies, scene.glass.body]
     return Layout(

@@ -65,8 +65,10 @@ class Simulator:
             raise ValueError(f"need at least one simulation, got n={n}")
         self.model, self.layout, self.n, self.backend = model, layout, n, backend
         if backend == "batch":
-            # results are bit-identical at any thread count (mujoco.batch)
-            self._batch = mujoco.batch.Batch(model, n, nthread=threads, persistent=False)
+            # results are bit-identical at any thread count (mujoco.batch); a model that lets
+            # bodies sleep needs one MjData per simulation, which holds the sleep bookkeeping
+            sleeps = bool(model.opt.enableflags & mujoco.mjtEnableBit.mjENBL_SLEEP)
+            self._batch = mujoco.batch.Batch(model, n, nthread=threads, persistent=sleeps)
             b = self._batch
             self.qpos, self.qvel, self.ctrl = b.bind("qpos"), b.bind("qvel"), b.bind("ctrl")
             self.site_xpos, self.site_xmat = b.bind("site_xpos"), b.bind("site_xmat")
@@ -155,14 +157,28 @@ class Simulator:
         self.xpos[i] = d.xpos
         self.qfrc_gravcomp[i] = d.qfrc_gravcomp
 
-    def reset(self, ids: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray) -> None:
+    def reset(
+        self,
+        ids: np.ndarray,
+        qpos: np.ndarray,
+        ctrl: np.ndarray,
+        fields: dict[str, np.ndarray] | None = None,
+    ) -> None:
         """Reset simulations ``ids`` to rest at ``qpos`` [len(ids), nq] with controls ``ctrl``,
-        and their per-simulation model fields (:data:`PER_SIM_FIELDS`) to the model's."""
+        and their per-simulation model fields (:data:`PER_SIM_FIELDS`) to the model's, or to
+        ``fields[name]`` ([len(ids), ...]) for the episodes that draw their own. Give a new
+        episode's fields here rather than writing them after: a model that lets bodies sleep
+        computes the poses of its static bodies (the container, whose place an episode draws)
+        only when a simulation is reset."""
         ids = np.asarray(ids, dtype=int)
         if len(ids) == 0:
             return
         for name in PER_SIM_FIELDS:
             getattr(self, name)[ids] = getattr(self.model, name)
+        for name, value in (fields or {}).items():
+            if name not in PER_SIM_FIELDS:
+                raise ValueError(f"{name!r} is not a per-simulation field ({PER_SIM_FIELDS})")
+            getattr(self, name)[ids] = value
         if self.backend == "batch":
             self._batch.reset(ids=ids, stage=mujoco.mjtStage.mjSTAGE_NONE.value)
             self.xfrc_applied[ids] = 0.0
@@ -173,12 +189,12 @@ class Simulator:
         else:
             for k, i in enumerate(ids):
                 m, d = self._models[i], self._datas[i]
+                for name in PER_SIM_FIELDS:
+                    getattr(m, name)[:] = getattr(self, name)[i]
                 mujoco.mj_resetData(m, d)
                 self.xfrc_applied[i] = 0.0
                 d.qpos[:] = qpos[k]
                 d.ctrl[:] = ctrl[k]
-                for name in PER_SIM_FIELDS:
-                    getattr(m, name)[:] = getattr(self.model, name)
                 mujoco.mj_forward(m, d)
                 self._pull(i, d)
                 self.ctrl[i] = ctrl[k]

@@ -22,6 +22,7 @@ def place_particles(env: BatchEnv, pos: np.ndarray) -> None:
         props.LIQUID_CONTYPE,
         props.LIQUID_CONAFFINITY,
     )
+    env.sim.body_gravcomp[0, lay.particle_bodies[:k]] = 0.0  # released: gravity on
     state = env.pourer.state
     state.active[0, :k] = True
     state.volume[0] = max(0.0, state.volume[0] - k * env.pourer.model.particle_volume)

@@ -173,3 +173,61 @@ def test_the_arm_carries_the_liquid_still_in_the_glass():
     batch.pourer.state.volume[1] = 0.0
     for _ in range(5):
         np.testing.assert_array_equal(loop.step(hold)[0], batch.step(hold)[0])
+
+
+def _noisy_pour(env: BatchEnv, steps: int, seed: int = 0):
+    """Tilt to pour for most of ``steps`` with action noise; yields after every step."""
+    rng = np.random.default_rng(seed)
+    tilt = tilt_action(1.7, env.config)
+    for k in range(steps):
+        act = rng.normal(0.0, 0.2, (env.num_envs, env.act_dim))
+        act[:, 3] += tilt if k < 0.6 * steps else 0.0
+        yield env.step(np.clip(act, -1, 1))
+
+
+@pytest.mark.parametrize("backend", ["batch", "loop"])
+def test_sleeping_particles_change_nothing_but_the_cost(backend):
+    """Particles at rest (parked in waiting, settled and frozen) sleep, and the pour is the
+    same: every term, the scale and every particle as without sleeping, episode after episode
+    (the container's drawn place included, which a sleeping model sets only at a reset)."""
+    cfg = TaskConfig(episode_seconds=2.0)
+    a = BatchEnv(3, seed=4, config=cfg, backend=backend, sleep=True)
+    b = BatchEnv(3, seed=4, config=cfg, backend=backend, sleep=False)
+    asleep, poured = [], []
+    trees = a.model.body_treeid[a.layout.particle_bodies]
+    for (oa, ta, _, _), (ob, tb, _, _) in zip(
+        _noisy_pour(a, 2 * cfg.episode_steps), _noisy_pour(b, 2 * cfg.episode_steps)
+    ):
+        np.testing.assert_allclose(oa, ob, atol=1e-5)
+        np.testing.assert_allclose(ta, tb, atol=1e-5)
+        np.testing.assert_allclose(a.particle_pos(), b.particle_pos(), atol=1e-5)
+        np.testing.assert_allclose(a.scale_display, b.scale_display, atol=1e-6)
+        asleep.append((a.sim.data(0).tree_asleep[trees] >= 0).sum())
+        poured.append(a.pourer.state.active[0].sum())
+    assert max(poured) > 20, "the test must pour"
+    assert max(asleep) > 40, "the waiting particles must sleep"
+    # the container stands where this episode drew it, in the simulation too
+    import mujoco
+
+    box = a.model.body("scale/base").id
+    home = mujoco.MjData(a.model)
+    mujoco.mj_forward(a.model, home)
+    for i in range(3):
+        drawn = a.container_centre[i] - a.geometry.container_centre
+        assert np.abs(drawn[:2]).max() > 1e-3  # the episode moved it
+        np.testing.assert_allclose(a.sim.data(i).xpos[box] - home.xpos[box], drawn, atol=1e-9)
+
+
+def test_ghosts_are_parked_in_the_simulation_and_read_in_the_glass():
+    """The liquid still in the glass is the pourer's volume: the simulation keeps its spheres
+    parked away from the scene, and :meth:`BatchEnv.particle_pos` puts them in the glass."""
+    from evorew.pour.episode import GLASS
+    from evorew.pour.scene import park_positions
+
+    env = BatchEnv(2, seed=0, config=SHORT)
+    lay = env.layout
+    parked = env.sim.qpos[:, lay.particle_qpos]
+    np.testing.assert_allclose(parked, np.broadcast_to(park_positions(8), parked.shape))
+    assert (env.last.classes == GLASS).all()
+    gpos, _ = env.glass_pose()
+    assert (np.linalg.norm(env.particle_pos() - gpos[:, None], axis=-1) < 0.06).all()
