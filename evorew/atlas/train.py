@@ -39,8 +39,8 @@ from evorew.ppo.acting import collect_rollout
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.ppo.learner import (
     cap_log_std,
+    current_lr,
     init_member,
-    lr_schedule,
     make_act,
     make_normalize,
     make_update,
@@ -173,7 +173,7 @@ def train_atlas(
     state_path = Path(state_path)
     st = load_state(state_path, config, d, a) if state_path.is_file() else _fresh(config, d, a)
     act, norm, update = make_act(ppo), make_normalize(ppo), make_update(ppo)
-    schedule, total = lr_schedule(ppo), ppo.num_updates
+    total = ppo.num_updates
     start = time.perf_counter()
     while st["update"] < total:
         seg = st["update"] // at.checkpoint_every
@@ -228,7 +228,7 @@ def train_atlas(
                 "w_e_mean": float(w[..., 2].mean()),
                 "diverged": int(batch.diverged.sum()),
                 "nonfinite": int(batch.nonfinite.sum()),
-                "lr": float(schedule(u * ppo.epochs * ppo.minibatches)),
+                "lr": float(current_lr(ppo, states, 1, u * ppo.epochs * ppo.minibatches)[0]),
                 "steps_per_s": e * t_steps / (now - t0),
                 "wall_s": now - start,
                 **{k: float(m[k][0]) for k in LOSS_KEYS},

@@ -7,8 +7,11 @@ from typing import Any
 
 #: Hidden-layer activations the networks accept.
 ACTIVATIONS = ("tanh", "relu", "elu", "silu")
-#: Learning-rate schedules: ``linear`` anneals to 0 over the run, ``constant`` keeps ``lr``.
-LR_SCHEDULES = ("linear", "constant")
+#: Learning-rate schedules: ``linear`` anneals to 0 over the run, ``constant`` keeps ``lr``,
+#: ``adaptive`` follows the policy's KL divergence per update (see ``PPOConfig.lr_schedule``).
+LR_SCHEDULES = ("linear", "constant", "adaptive")
+#: The bounds of the ``adaptive`` learning rate (rsl_rl's).
+ADAPTIVE_LR_RANGE = (1e-5, 1e-2)
 
 #: Which policy a run hands back: the best by its training return, or the last.
 KEEP = ("best", "last")
@@ -54,7 +57,15 @@ class PPOConfig:
     lr: float = 3e-4
     """Adam learning rate at the start of training (> 0)."""
     lr_schedule: str = "linear"
-    """``linear`` (anneal to 0 over ``total_env_steps``) or ``constant``."""
+    """``linear`` (anneal to 0 over ``total_env_steps``), ``constant``, or ``adaptive``: the
+    KL-adaptive rate of rsl_rl (Rudin et al., CoRL 2021; the PPO of Isaac Lab's task configs,
+    ``schedule="adaptive"``, ``desired_kl=0.01``), starting at ``lr``: before every minibatch
+    step, the rate is divided by 1.5 when that minibatch's KL divergence from the rollout's
+    policy exceeds ``2 desired_kl`` and multiplied by 1.5 when it is below ``desired_kl / 2``,
+    within :data:`ADAPTIVE_LR_RANGE`. The step's size then follows the policy's noise, which the
+    anneal shrinks a hundredfold."""
+    desired_kl: float = 0.01
+    """The KL divergence per update the ``adaptive`` schedule aims at (> 0)."""
     max_grad_norm: float = 0.5
     """Clip the global gradient norm to this (> 0)."""
     normalize_advantages: bool = True
@@ -187,6 +198,8 @@ class PPOConfig:
             raise bad("activation", f"one of {ACTIVATIONS}")
         if self.lr_schedule not in LR_SCHEDULES:
             raise bad("lr_schedule", f"one of {LR_SCHEDULES}")
+        if not self.desired_kl > 0:
+            raise bad("desired_kl", "> 0")
         if self.keep not in KEEP:
             raise bad("keep", f"one of {KEEP}")
         for name in (

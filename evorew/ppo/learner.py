@@ -16,11 +16,12 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from evorew import reward as reward_mod
 from evorew.ppo import losses, networks
-from evorew.ppo.config import PPOConfig
+from evorew.ppo.config import ADAPTIVE_LR_RANGE, PPOConfig
 from evorew.ppo.normalize import RunningStats, normalize, scale_rewards, stats_init, stats_update
 
 
@@ -61,11 +62,37 @@ def lr_schedule(config: PPOConfig) -> optax.Schedule:
 
 
 def make_optimizer(config: PPOConfig) -> optax.GradientTransformation:
-    """``chain(clip_by_global_norm, adam(schedule))``."""
-    return optax.chain(
-        optax.clip_by_global_norm(config.max_grad_norm),
-        optax.adam(lr_schedule(config), eps=1e-5),
-    )
+    """``chain(clip_by_global_norm, adam(schedule))``; with the ``adaptive`` schedule the
+    rate is a hyperparameter in the optimiser's state (``optax.inject_hyperparams``), which
+    :func:`adapt_lr` moves."""
+    if config.lr_schedule == "adaptive":
+        adam = optax.inject_hyperparams(optax.adam)(learning_rate=config.lr, eps=1e-5)
+    else:
+        adam = optax.adam(lr_schedule(config), eps=1e-5)
+    return optax.chain(optax.clip_by_global_norm(config.max_grad_norm), adam)
+
+
+def adapt_lr(config: PPOConfig, opt_state: Any, kl: jax.Array) -> Any:
+    """The optimiser state with its ``adaptive`` rate moved for a minibatch of KL ``kl``
+    (``PPOConfig.lr_schedule``); the state itself for the other schedules."""
+    if config.lr_schedule != "adaptive":
+        return opt_state
+    clip_state, adam_state = opt_state
+    lr = adam_state.hyperparams["learning_rate"]
+    lo, hi = ADAPTIVE_LR_RANGE
+    lr = jnp.where(kl > 2.0 * config.desired_kl, jnp.maximum(lr / 1.5, lo), lr)
+    lr = jnp.where(kl < 0.5 * config.desired_kl, jnp.minimum(lr * 1.5, hi), lr)
+    hyper = {**adam_state.hyperparams, "learning_rate": lr}
+    return clip_state, adam_state._replace(hyperparams=hyper)
+
+
+def current_lr(config: PPOConfig, states: MemberState, p: int, step: int) -> np.ndarray:
+    """[P] the learning rates of a population's ``p`` members (stacked ``states``) at
+    optimiser step ``step`` (minibatch steps so far)."""
+    if config.lr_schedule == "adaptive":
+        lr = np.asarray(states.opt_state[1].hyperparams["learning_rate"], float)
+        return np.broadcast_to(lr.reshape(-1), (p,)).copy()
+    return np.full(p, float(lr_schedule(config)(step)))
 
 
 def init_member(
@@ -246,6 +273,7 @@ def member_update(
     def minibatch(carry, mb):
         params, opt_state = carry
         (_, m), g = grad_fn(params, mb, config)
+        opt_state = adapt_lr(config, opt_state, m["approx_kl"])  # its KL before the step
         updates, opt_state = tx.update(g, opt_state, params)
         return (optax.apply_updates(params, updates), opt_state), m
 

@@ -39,9 +39,9 @@ from evorew.ppo.config import PPOConfig
 from evorew.ppo.learner import (
     Exploration,
     cap_log_std,
+    current_lr,
     init_exploration,
     init_member,
-    lr_schedule,
     make_act,
     make_normalize,
     make_update,
@@ -133,7 +133,7 @@ def train_population(
     states = _init_states(seeds, d, a, config, init, c)
     act, norm, update = make_act(config), make_normalize(config), make_update(config)
     explore = exploration_init(seeds, e, a)
-    w_dev, schedule = jnp.asarray(weights), lr_schedule(config)
+    w_dev = jnp.asarray(weights)
     obs = check_obs(env.reset(sim_seeds), n, d)
     tracker, keeper = EpisodeTracker(n, e), _Keeper(p, config)
     bar = _Bar(config.num_updates) if progress else None
@@ -159,7 +159,7 @@ def train_population(
             "wall_s": now - start,
             **{"rollout_s": t1 - t0, "physics_s": env.seconds - physics0, "learn_s": now - t1},
         }
-        lr = float(schedule(u * config.epochs * config.minibatches))
+        lr = current_lr(config, states, p, u * config.epochs * config.minibatches)
         new_rows = metric_rows(u, config, weights, episodes, m, batch, timing, lr)
         rows.extend(new_rows)
         if callback is not None:
@@ -211,7 +211,7 @@ def metric_rows(
     m: dict,
     batch: Batch,
     timing: dict[str, float],
-    lr: float,
+    lr: np.ndarray,
 ) -> list[dict]:
     """The P metrics rows of update ``u`` (columns: :class:`TrainResult`)."""
     e = config.envs_per_member
@@ -228,7 +228,7 @@ def metric_rows(
             "diverged": int(batch.diverged[envs].sum()),
             "nonfinite": int(batch.nonfinite[envs].sum()),
             **timing,
-            "lr": lr,
+            "lr": float(lr[i]),
         }
         row.update({k: float(m[k][i]) for k in LOSS_KEYS})
         row.update(w_a=float(weights[i, 0]), w_t=float(weights[i, 1]), w_e=float(weights[i, 2]))

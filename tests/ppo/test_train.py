@@ -219,3 +219,45 @@ def test_env_seeds_depend_on_the_member_seed_and_env_index_only():
     assert len(set(env_seeds([0, 1, 2], 8))) == 24
     with pytest.raises(ValueError, match=r"shape \(3,\)"):
         PointMassEnv(3, np.array([1, 2]))
+
+
+def test_the_adaptive_rate_follows_the_kl_and_survives_a_checkpoint(tmp_path):
+    """``lr_schedule = "adaptive"`` (rsl_rl's): the rate falls by 1.5 per minibatch while the
+    KL exceeds twice the aim, rises while it is below half, stays within its bounds, is logged
+    per member, and a checkpoint keeps it."""
+    import jax.numpy as jnp
+
+    from evorew.ppo.config import ADAPTIVE_LR_RANGE
+    from evorew.ppo.learner import adapt_lr, make_optimizer
+
+    cfg = TINY.replace(lr_schedule="adaptive", lr=1e-3, desired_kl=0.01)
+    state = make_optimizer(cfg).init({"w": jnp.zeros(3)})
+
+    def lr(s):
+        return float(s[1].hyperparams["learning_rate"])
+
+    assert lr(adapt_lr(cfg, state, jnp.float32(0.05))) == pytest.approx(1e-3 / 1.5)
+    assert lr(adapt_lr(cfg, state, jnp.float32(0.001))) == pytest.approx(1.5e-3)
+    assert lr(adapt_lr(cfg, state, jnp.float32(0.01))) == pytest.approx(1e-3)
+    s = state
+    for _ in range(100):
+        s = adapt_lr(cfg, s, jnp.float32(1.0))
+    assert lr(s) == pytest.approx(ADAPTIVE_LR_RANGE[0])
+    for _ in range(100):
+        s = adapt_lr(cfg, s, jnp.float32(0.0))
+    assert lr(s) == pytest.approx(ADAPTIVE_LR_RANGE[1])
+    # in training: the rate moves per member and lands in the metrics and the checkpoint
+    w = np.array([[10.0, 10.0, 0.0], [10.0, 10.0, 1.0]], np.float32)
+    res = train_population(make_env, w, [0, 1], cfg.replace(total_env_steps=480), progress=False)
+    rates = res.metrics.pivot(index="update", columns="member", values="lr")
+    r = rates.to_numpy()  # the rate after each update: 1e-3 x 1.5^k, or a bound
+    k = np.log(r / 1e-3) / np.log(1.5)
+    bound = np.isclose(r, ADAPTIVE_LR_RANGE[0]) | np.isclose(r, ADAPTIVE_LR_RANGE[1])
+    assert (np.isclose(k, np.round(k), atol=1e-4) | bound).all()
+    assert (r >= ADAPTIVE_LR_RANGE[0] * 0.999).all() and (r <= ADAPTIVE_LR_RANGE[1] * 1.001).all()
+    assert not np.isclose(r, 1e-3).all()
+    path = res.checkpoints[0].save(tmp_path / "adaptive.npz")
+    back = Checkpoint.load(path)
+    assert lr(back.opt_state) == lr(res.checkpoints[0].opt_state)
+    with pytest.raises(ValueError, match="desired_kl"):
+        cfg.replace(desired_kl=0.0)
