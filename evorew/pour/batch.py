@@ -43,7 +43,8 @@ class BatchEnv:
         off to read the final state.
       threads: physics threads of the batch backend (0: every CPU); results do not depend on it.
       sleep: let the particles that are not in flight sleep (MuJoCo's per-tree sleeping,
-        :func:`let_particles_sleep`); results do not depend on it, only the step's cost.
+        :func:`let_particles_sleep`); results agree within 1e-5 either way, only the step's
+        cost differs.
     """
 
     def __init__(
@@ -453,8 +454,8 @@ def let_particles_sleep(model: mujoco.MjModel, layout: scene.Layout) -> None:
     physics pipeline, and is woken by the write of its state when it is released. Every other
     kinematic tree (the arm with the glass, the scale) never sleeps. Without it, the 84 parked
     particles' 252 slide joints cost more than the rest of the scene (``mj_step`` 2.2x slower
-    than with 24 particles, BENCHMARKS.md); asleep, they cost nothing, and every awake body
-    moves exactly as without sleeping (tested)."""
+    than with 24 particles, BENCHMARKS.md); asleep, they cost nothing, and the pour is the same
+    as without sleeping within 2e-6 (a settled particle is held exactly at rest; tested)."""
     model.opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SLEEP)
     model.tree_sleep_policy[:] = int(mujoco.mjtSleepPolicy.mjSLEEP_NEVER)
     trees = model.body_treeid[layout.particle_bodies]
