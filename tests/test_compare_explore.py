@@ -3,7 +3,6 @@ what it counts (exact, on a hand-built table), and end to end (fake and real bac
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 from pathlib import Path
@@ -11,16 +10,13 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from tests.scripts import load_script
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location(
-        "paper_repro_compare", ROOT / "paper_repro" / "compare_explore.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("paper_repro/compare_explore.py", "paper_repro_compare")
 
 
 def _table(rows):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import os
 import signal
@@ -17,16 +16,14 @@ import pytest
 from evorew.config import load_config, to_dict
 from evorew.pour.config import TaskConfig
 from evorew.search.config import SearchConfig
+from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "paper_repro" / "run.py"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("paper_repro_run", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(SCRIPT, "paper_repro_run")
 
 
 def _cmd(out: Path, *overrides: str, profile: str = "smoke") -> list[str]:
@@ -169,12 +166,7 @@ EXPORTS = ("quick", "quick-old-task", "paper")
 
 
 def _script(name: str):
-    spec = importlib.util.spec_from_file_location(
-        f"paper_repro_{name}", ROOT / "paper_repro" / f"{name}.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(f"paper_repro/{name}.py", f"paper_repro_{name}")
 
 
 def _export_module():

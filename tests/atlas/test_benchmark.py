@@ -3,13 +3,14 @@ trains, evaluates the grid's points, compares and writes its findings, map and R
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+
+from tests.scripts import load_script
 
 from .test_atlas_run import TINY
 
@@ -18,12 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "atlas_vs_grid", ROOT / "benchmarks/atlas_vs_grid.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/atlas_vs_grid.py")
 
 
 def _grid(path: Path) -> Path:

@@ -15,6 +15,7 @@ from evorew.behaviour.reference import SHIPPED_POLICY, load_shipped
 from evorew.pour import zoo
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
+from tests.scripts import load_script
 
 RESULTS = Path(__file__).resolve().parents[2] / "paper_repro" / "results"
 #: The learnt grids of the paper_repro "quick" profile: on this task, and the first one, learnt
@@ -226,13 +227,7 @@ AGREEMENT = Path(__file__).resolve().parents[2] / "benchmarks" / "label_agreemen
 
 def _agreement_module():
     """``benchmarks/label_agreement.py`` (not a package) as a module."""
-    import importlib.util
-
-    path = AGREEMENT.parent / "label_agreement.py"
-    spec = importlib.util.spec_from_file_location("label_agreement", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script(AGREEMENT.parent / "label_agreement.py")
 
 
 @pytest.fixture(scope="module")

@@ -3,24 +3,20 @@ benchmark's rows on the shipped baseline."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from evorew.ppo.checkpoint import Checkpoint
+from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
 BASELINE = ROOT / "assets" / "baseline_pour.npz"
 
 
 def _bench():
-    path = ROOT / "benchmarks" / "noise_sensitivity.py"
-    spec = importlib.util.spec_from_file_location("noise_sensitivity", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("benchmarks/noise_sensitivity.py")
 
 
 def test_a_policy_sampled_at_a_set_std_scatters_by_that_std_around_its_mean():
