@@ -224,16 +224,14 @@ def make_normalize(config: PPOConfig) -> Callable:
     return jax.jit(population_map(lambda s, o: _norm_obs(config, s, o)))
 
 
-def member_update(
+def learning_batch(
     config: PPOConfig, state: MemberState, ro: Rollout, weights: jax.Array
-) -> tuple[MemberState, dict]:
-    """One PPO update of one member from its rollout; ``weights`` [3] = (w_a, w_t, w_e).
-
-    Returns the new state and metrics: scalar means of the losses plus the per-step reward and
-    its weighted parts ``[T, E]`` (``reward``, ``r_accuracy``, ``r_time_discount``, ``r_effort``)
-    for the caller's episode bookkeeping.
-    """
-    tx = make_optimizer(config)
+) -> tuple[losses.Batch, jax.Array, dict, RunningStats, jax.Array]:
+    """What one member's update learns from: its rollout's rewards under ``weights`` [3], scaled
+    (``scale_rewards``), their GAE advantages and returns, flattened into a
+    :class:`~evorew.ppo.losses.Batch` ``[E * T]``. Returns the batch, the raw rewards ``[T, E]``,
+    their weighted parts (:func:`evorew.reward.reward_terms`) and the reward scaler's updated
+    statistics and running returns."""
     acc, tim, eff = ro.terms[..., 0], ro.terms[..., 1], ro.terms[..., 2]
     rewards = reward_mod.reward(acc, tim, eff, weights, xp=jnp)
     parts = reward_mod.reward_terms(acc, tim, eff, weights, xp=jnp)
@@ -268,6 +266,21 @@ def member_update(
         next_obs=next_obs.reshape(n, -1),
         next_same=1.0 - ro.dones.reshape(n).astype(jnp.float32),
     )
+    return flat, rewards, parts, ret_stats, ret_acc
+
+
+def member_update(
+    config: PPOConfig, state: MemberState, ro: Rollout, weights: jax.Array
+) -> tuple[MemberState, dict]:
+    """One PPO update of one member from its rollout; ``weights`` [3] = (w_a, w_t, w_e).
+
+    Returns the new state and metrics: scalar means of the losses plus the per-step reward and
+    its weighted parts ``[T, E]`` (``reward``, ``r_accuracy``, ``r_time_discount``, ``r_effort``)
+    for the caller's episode bookkeeping.
+    """
+    tx = make_optimizer(config)
+    flat, rewards, parts, ret_stats, ret_acc = learning_batch(config, state, ro, weights)
+    n, c = config.batch_size, ro.critic_obs.shape[-1]
     grad_fn = jax.value_and_grad(losses.ppo_loss, has_aux=True)
 
     def minibatch(carry, mb):
