@@ -63,7 +63,10 @@ class PPOConfig:
     step, the rate is divided by 1.5 when that minibatch's KL divergence from the rollout's
     policy exceeds ``2 desired_kl`` and multiplied by 1.5 when it is below ``desired_kl / 2``,
     within :data:`ADAPTIVE_LR_RANGE`. The step's size then follows the policy's noise, which the
-    anneal shrinks a hundredfold."""
+    anneal shrinks a hundredfold. On the pour (``desired_kl=0.005``) it learnt slower and did not
+    stop the drift after the anneal: 6 of 60 rubric episodes against 38 for ``constant``
+    (BENCHMARKS.md, "Session 12"). After the anneal the gradient has lost its direction
+    (``benchmarks/gradient_snr.py``), and a step of constant KL still moves the policy."""
     desired_kl: float = 0.01
     """The KL divergence per update the ``adaptive`` schedule aims at (> 0)."""
     max_grad_norm: float = 0.5
