@@ -31,8 +31,10 @@ from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import rollout
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.reward import RewardWeights, reward
+from evorew.search.config import SearchConfig
 
-EVAL_SEED = 12345
+#: The search's evaluation episodes (also ``time_preference.py``'s), so rows compare.
+EVAL_SEED = SearchConfig().eval_seed
 COUNTS = ("achieved", "accurate", "clean", "stopped", "at_rest")
 
 
