@@ -24,7 +24,7 @@ rubric's checks that failed (in how many episodes).
 
     python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
         [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
-        [--save-dir DIR]
+        [--save-dir DIR [--snapshot-every N]]
     python benchmarks/time_preference.py --check DIR [--task KEY=VALUE]
 """
 
@@ -126,6 +126,13 @@ def main() -> None:
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     ap.add_argument("--save-dir", default=None, help="write each member's checkpoint here")
+    ap.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=0,
+        metavar="N",
+        help="with --save-dir: write every member's policy every N updates to DIR/path",
+    )
     ap.add_argument("--check", default=None, metavar="DIR", help="evaluate a --save-dir's policies")
     args = ap.parse_args()
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
@@ -145,6 +152,17 @@ def main() -> None:
     if args.check:
         checks_only(Path(args.check), task)
         return
+    if args.snapshot_every and not args.save_dir:
+        raise SystemExit("--snapshot-every needs --save-dir: the snapshots go to DIR/path")
+    snapshot = None
+    if args.snapshot_every:
+        path = Path(args.save_dir) / "path"
+        path.mkdir(parents=True, exist_ok=True)
+
+        def snapshot(u, cks):
+            for (wt, we, s), ck in zip(members, cks):
+                ck.save(path / f"wt{wt}-we{we}-s{s}-u{u:04d}.npz")
+
     print(f"task {task}\nppo {cfg}\nmembers (w_t, w_e, seed) {members}", flush=True)
     t0 = time.perf_counter()
     res = train_population(
@@ -154,6 +172,8 @@ def main() -> None:
         cfg,
         init=init,
         progress=False,
+        snapshot_every=args.snapshot_every,
+        snapshot=snapshot,
     )
     print(
         f"trained {len(members)} policies x {cfg.num_updates * cfg.batch_size} env steps in "

@@ -303,3 +303,41 @@ def _check_config(path: Path, saved: PPOConfig, want: PPOConfig, strict: bool) -
     diff = [f"{k}: saved {a[k]!r} vs {b[k]!r}" for k in keys if a[k] != b[k]]
     if diff:
         raise CheckpointError(f"{path} was trained with a different config ({'; '.join(diff)})")
+
+
+def average_actor(checkpoints: list[Checkpoint]) -> Checkpoint:
+    """The Polyak-Ruppert average of a run's policies: the last checkpoint with its actor's
+    weights replaced by their mean over ``checkpoints`` (the snapshots of one member's run,
+    oldest first; ``train_population(snapshot=...)``).
+
+    Constant-step stochastic gradient steps that have lost their direction walk around the
+    optimum instead of converging to it; the mean of the walk's iterates sits nearer the optimum
+    than its last step (Polyak and Juditsky, SIAM J. Control Optim. 1992; the same average over
+    the tail of a run is SWA, Izmailov et al., UAI 2018). Only the actor's ``mlp`` is averaged:
+    the log-std, the critic, the normalisers and the optimiser state are the last checkpoint's,
+    and ``meta["averaged"]`` records the updates averaged over.
+
+    On the pour it did not help (``benchmarks/policy_path.py``, BENCHMARKS.md "Session 13"):
+    after the noise anneal the rubric of the mean action holds within 1-2 episodes per 20
+    updates, so there is little walk to cancel, and an average across the anneal mixes policies
+    fitted to different noise.
+    """
+    if not checkpoints:
+        raise ValueError("average_actor needs at least one checkpoint")
+    last = checkpoints[-1]
+    arch = last.config.architecture()
+    for ck in checkpoints:
+        if ck.config.architecture() != arch or (ck.obs_dim, ck.act_dim) != (
+            last.obs_dim,
+            last.act_dim,
+        ):
+            raise ValueError(
+                "average_actor: the checkpoints' networks differ (architecture, obs_dim or "
+                "act_dim); average the snapshots of one member's run only"
+            )
+    mlps = [ck.params["actor"]["mlp"] for ck in checkpoints]
+    mean = jax.tree.map(lambda *xs: np.mean(np.stack(xs), axis=0).astype(np.float32), *mlps)
+    params = {**last.params, "actor": {**last.params["actor"], "mlp": mean}}
+    updates = [ck.meta.get("update") for ck in checkpoints]
+    meta = {**last.meta, "averaged": updates}
+    return dataclasses.replace(last, params=params, meta=meta)

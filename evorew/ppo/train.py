@@ -97,6 +97,8 @@ def train_population(
     init: Sequence[Checkpoint | None] | None = None,
     callback: Callable[[list[dict]], None] | None = None,
     progress: bool = True,
+    snapshot_every: int = 0,
+    snapshot: Callable[[int, list[Checkpoint]], None] | None = None,
 ) -> TrainResult:
     """Train P members, member ``i`` under reward weights ``weights[i]`` with seed ``seeds[i]``.
 
@@ -114,6 +116,11 @@ def train_population(
         scaler start fresh, because the new run's weights and budget differ from the parent's.
       callback: called after every update with that update's P metrics rows (dicts).
       progress: show a tqdm bar with mean return, poured fraction and steps/s.
+      snapshot_every, snapshot: with both set, ``snapshot(u, checkpoints)`` is called after every
+        ``snapshot_every``-th update ``u`` (0-based: updates ``snapshot_every - 1``,
+        ``2 snapshot_every - 1``, ...) with every member's policy as that update left it (log-std
+        capped), so that a policy's path through training can be evaluated afterwards
+        (``benchmarks/policy_path.py``). The snapshots change nothing in the training.
 
     Returns:
       :class:`TrainResult`. A member's checkpoint and metrics (timing columns aside) depend
@@ -122,6 +129,10 @@ def train_population(
       :class:`evorew.pour.batch.BatchEnv`).
     """
     weights = _check_args(weights, seeds, init)
+    if not isinstance(snapshot_every, int) or snapshot_every < 0:
+        raise ValueError(f"snapshot_every must be an int >= 0 (0: none), got {snapshot_every!r}")
+    if (snapshot_every > 0) != (snapshot is not None):
+        raise ValueError("snapshot_every and snapshot go together: give both or neither")
     p, e, t_steps = len(seeds), config.envs_per_member, config.rollout_steps
     n = p * e
     sim_seeds = env_seeds(seeds, e)
@@ -150,6 +161,11 @@ def train_population(
         states, m = update(states, batch.rollout(last, last_c), w_dev)
         if (ceiling := config.log_std_ceiling(u)) is not None:
             states = cap_log_std(states, ceiling)
+        if snapshot is not None and (u + 1) % snapshot_every == 0:
+            meta = {"update": u, "env_steps": (u + 1) * config.batch_size}
+            snapshot(
+                u, [_snapshot(states, i, config, weights, seeds, d, a, meta) for i in range(p)]
+            )
         m = jax.tree.map(np.asarray, m)
         now = time.perf_counter()
         episodes = tracker.process(m, batch.dones, batch.info)
@@ -244,6 +260,12 @@ def _check_args(weights: np.ndarray, seeds: Sequence[int], init: Any) -> np.ndar
     if init is not None and len(init) != p:
         raise ValueError(f"init needs one Checkpoint or None per member, got {len(init)} entries")
     return weights
+
+
+def _snapshot(states, i, config, weights, seeds, d, a, meta) -> Checkpoint:
+    """Member ``i``'s policy as it stands (for ``train_population(snapshot=...)``)."""
+    state = jax.tree.map(lambda x: x[i], states)
+    return Checkpoint.from_member(state, config, weights[i], d, a, {"seed": int(seeds[i]), **meta})
 
 
 def _checkpoint(i, keeper, states, config, weights, seeds, init, d, a) -> Checkpoint:
