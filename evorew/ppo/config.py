@@ -117,7 +117,9 @@ class PPOConfig:
     the effort, and the effort of moving a glass slowly is within 0.2 % of holding it still;
     BENCHMARKS.md) the unregularised mean drifts with the time input and the glass creeps or
     waves; the term keeps it still there, and elsewhere trades a little against the surrogate.
-    0: off (CleanRL)."""
+    On the pour it did not keep the end still: at 1.0 it broke the slow pour (session 8), and
+    at 0.2 on the default recipe 22 of 60 evaluation episodes still failed *at rest*, against
+    21 without it (BENCHMARKS.md, "Session 13"). 0: off (CleanRL)."""
     scale_rewards: bool = True
     """Divide rewards by the running std of the discounted return (per member, CleanRL/gym)."""
     reward_clip: float = 10.0
