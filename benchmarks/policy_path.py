@@ -12,7 +12,7 @@ Then, per ``--average-from U``, the Polyak-Ruppert average of the member's actor
 snapshots from update U on (``evorew.ppo.checkpoint.average_actor``): if the late updates walk
 around an optimum without a direction, their mean is nearer it than the last step.
 
-    python benchmarks/policy_path.py DIR [--every 4] [--average-from 234,331] [--episodes 10]
+    python benchmarks/policy_path.py DIR [--every 4] [--average-from U,U] [--episodes 10]
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from evorew.behaviour.rubric import checks
 from evorew.pour.config import TaskConfig
 from evorew.pour.evaluate import evaluate
 from evorew.ppo.checkpoint import Checkpoint, average_actor
+from evorew.ppo.config import PPOConfig
 from evorew.search.config import SearchConfig
 
 EVAL_SEED = SearchConfig().eval_seed
@@ -62,6 +63,13 @@ def score(ck: Checkpoint, episodes: int, task: TaskConfig, threads: int) -> dict
     }
 
 
+def average_starts(arg: str | None, config: PPOConfig) -> list[int]:
+    """The updates to average from: ``arg``'s, or the run's anneal start and end."""
+    if arg is not None:
+        return [int(v) for v in arg.split(",") if v]
+    return [int(f * config.num_updates) for f in (config.anneal_start, config.anneal_end)]
+
+
 def line(label: str, log_std: str, s: dict, episodes: int) -> str:
     counts = f"{s['achieved']:5d}/{episodes}"
     return f"  {label:20s} | {log_std} | {counts} | {s['fill']:6.2f} | {s['fails']}"
@@ -71,13 +79,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("dir", help="a time_preference.py --save-dir with a path/ folder")
     ap.add_argument("--every", type=int, default=4, help="evaluate every K-th snapshot")
-    ap.add_argument("--average-from", default="234,331", help="updates to average from")
+    ap.add_argument(
+        "--average-from",
+        default=None,
+        help="updates to average from, comma-separated ('': none; default: where the run's "
+        "noise anneal starts and ends)",
+    )
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
     args = ap.parse_args()
     if args.every < 1:
         raise SystemExit(f"--every must be >= 1, got {args.every}")
-    starts = [int(v) for v in args.average_from.split(",") if v]
     task = TaskConfig()
     for member, files in snapshots(Path(args.dir) / "path").items():
         cks = [Checkpoint.load(f) for _, f in files]
@@ -89,7 +101,7 @@ def main() -> None:
             s = score(ck, args.episodes, task, args.threads)
             log_std = f"{float(np.max(ck.params['actor']['log_std'])):7.2f}"
             print(line(f"update {files[j][0]:4d}", log_std, s, args.episodes), flush=True)
-        for u0 in starts:
+        for u0 in average_starts(args.average_from, cks[-1].config):
             tail = [ck for (u, _), ck in zip(files, cks) if u >= u0]
             if not tail:
                 continue

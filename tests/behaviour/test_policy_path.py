@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pytest
 
+from evorew.ppo.config import POUR_BASELINE
 from tests.scripts import load_script
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -56,3 +57,10 @@ def test_the_path_and_its_average_are_scored(tmp_path, monkeypatch, capsys):
     assert "wt10.0-we0.5-s0: 2 snapshots, updates 5-9" in out
     rows = [ln for ln in out.splitlines() if ln.strip().startswith(("update", "mean from"))]
     assert len(rows) == 3 and all("1/1" in r for r in rows), out
+
+
+def test_the_averages_start_where_the_runs_anneal_does_unless_told():
+    bench = load_script("benchmarks/policy_path.py")
+    assert bench.average_starts(None, POUR_BASELINE) == [234, 331]
+    assert bench.average_starts("10,20", POUR_BASELINE) == [10, 20]
+    assert bench.average_starts("", POUR_BASELINE) == []
