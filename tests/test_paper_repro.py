@@ -46,8 +46,11 @@ def test_profiles_are_the_papers_experiment_at_three_scales():
     assert paper.eval_episodes == 10 and paper.ppo == SearchConfig().ppo  # the baseline PPO
     assert paper.task == SearchConfig().task
     assert paper.baseline == SearchConfig().baseline
-    budgets = [cfg[p].ppo.total_env_steps for p in ("smoke", "quick", "paper")]
-    assert budgets == sorted(budgets) and len(set(budgets)) == 3
+    # quick is one seed of the paper's experiment at the paper's budget (at half of it, 23 of
+    # 25 policies underfilled); smoke is a tiny budget
+    assert cfg["quick"].ppo == paper.ppo and cfg["quick"].seeds == (paper.seeds[0],)
+    assert cfg["smoke"].ppo.total_env_steps < paper.ppo.total_env_steps
+    assert cfg["quick"].chunk < cfg["quick"].population  # a stopped run keeps finished chunks
     for p in cfg:  # every profile runs the default task: upright start
         assert cfg[p].task == TaskConfig()
         assert cfg[p].task.init_tilt == 0.0
