@@ -119,7 +119,20 @@ class PPOConfig:
     waves; the term keeps it still there, and elsewhere trades a little against the surrogate.
     On the pour it did not keep the end still: at 1.0 it broke the slow pour (session 8), and
     at 0.2 on the default recipe 22 of 60 evaluation episodes still failed *at rest*, against
-    21 without it (BENCHMARKS.md, "Session 13"). 0: off (CleanRL)."""
+    21 without it (BENCHMARKS.md, "Session 13"). What moves those glasses is not the time
+    input but the policy's feedback on its own pose (``benchmarks/late_motion.py``,
+    "Session 14"). 0: off (CleanRL)."""
+    spatial_coef: float = 0.0
+    """Weight (>= 0) of CAPS's spatial smoothness term (Mysore et al. 2021, L_S):
+    ``spatial_coef * mean ||mu(s) - mu(s + e)||``, ``e ~ N(0, spatial_sigma^2)`` in the
+    normalised observation, drawn once per update. It lowers the policy's gain on what it
+    observes. On the pour, the glasses that fail *at rest* are moved by the closed loop of the
+    policy with its own pose (holding its joint-position input from 6 s on stops them), and
+    their policies have the largest gains on it (``benchmarks/late_motion.py``, BENCHMARKS.md
+    "Session 14"); a loop of lower gain settles. 0: off (CleanRL)."""
+    spatial_sigma: float = 0.05
+    """Std of the perturbation ``e`` of ``spatial_coef``, in normalised observation units
+    (the running-std scale the policy sees)."""
     scale_rewards: bool = True
     """Divide rewards by the running std of the discounted return (per member, CleanRL/gym)."""
     reward_clip: float = 10.0
@@ -162,10 +175,10 @@ class PPOConfig:
             raise ValueError(
                 f"PPOConfig.reward_std_floor must be >= 0, got {self.reward_std_floor}"
             )
-        for name in ("clip_eps", "lr", "max_grad_norm", "reward_clip", "obs_clip"):
+        for name in ("clip_eps", "lr", "max_grad_norm", "reward_clip", "obs_clip", "spatial_sigma"):
             if not _is_num(getattr(self, name)) or getattr(self, name) <= 0:
                 raise bad(name, "a positive number")
-        for name in ("vf_coef", "ent_coef", "smooth_coef"):
+        for name in ("vf_coef", "ent_coef", "smooth_coef", "spatial_coef"):
             if not _is_num(getattr(self, name)) or getattr(self, name) < 0:
                 raise bad(name, "a number >= 0")
         if not _is_num(self.gamma) or not 0 < self.gamma <= 1:

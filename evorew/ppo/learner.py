@@ -299,6 +299,9 @@ def member_update(
         return jax.lax.scan(minibatch, carry, mbs)
 
     key, k_epochs = jax.random.split(state.key)
+    if config.spatial_coef > 0:  # a key of its own: without the term the stream is unchanged
+        e = jax.random.normal(jax.random.fold_in(k_epochs, 0x5A), flat.obs.shape, flat.obs.dtype)
+        flat = flat._replace(near_obs=flat.obs + config.spatial_sigma * e)
     (params, opt_state), ms = jax.lax.scan(
         epoch, (state.params, state.opt_state), jax.random.split(k_epochs, config.epochs)
     )

@@ -79,6 +79,7 @@ class Batch(NamedTuple):
     critic_obs: jax.Array  # [B, C] normalised critic-only state (C = 0 without one)
     next_obs: jax.Array | None = None  # [B, D] normalised observation after the sample's step
     next_same: jax.Array | None = None  # [B] 1 where next_obs is the same episode's, else 0
+    near_obs: jax.Array | None = None  # [B, D] obs plus a small perturbation (spatial_coef)
 
 
 def action_change(
@@ -93,10 +94,19 @@ def action_change(
     return jnp.sum(same * dist) / jnp.maximum(n, 1.0), n / same.shape[0]
 
 
+def action_sensitivity(mean: jax.Array, near_mean: jax.Array) -> jax.Array:
+    """CAPS's spatial term: the mean Euclidean distance between the policy's mean actions
+    ``[B, A]`` at the observations and at perturbed ones (``sqrt(d^2 + 1e-8)``, finite
+    gradient where they agree)."""
+    return jnp.mean(jnp.sqrt(jnp.sum((mean - near_mean) ** 2, axis=-1) + 1e-8))
+
+
 def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[jax.Array, dict]:
     """Total loss ``pg - ent_coef * entropy + vf_coef * value_loss + smooth_coef *
-    action_change`` and diagnostics (``action_change``, the policy's mean step-to-step change
-    of its mean action, is reported whenever the batch has ``next_obs``, NaN otherwise)."""
+    action_change + spatial_coef * action_sensitivity`` and diagnostics (``action_change``, the
+    policy's mean step-to-step change of its mean action, is reported whenever the batch has
+    ``next_obs``; ``action_sensitivity``, its change under the perturbation, whenever it has
+    ``near_obs``; NaN otherwise)."""
     mean, log_std = networks.actor(params, batch.obs, config.activation)
     logp = networks.log_prob(batch.actions, mean, log_std)
     adv = batch.adv
@@ -115,6 +125,12 @@ def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[
         change, _ = action_change(mean, next_mean, batch.next_same)
         if config.smooth_coef > 0:
             loss = loss + config.smooth_coef * change
+    sensitivity = jnp.float32(jnp.nan)
+    if batch.near_obs is not None:
+        near_mean, _ = networks.actor(params, batch.near_obs, config.activation)
+        sensitivity = action_sensitivity(mean, near_mean)
+        if config.spatial_coef > 0:
+            loss = loss + config.spatial_coef * sensitivity
     log_ratio = logp - batch.logp
     ratio = jnp.exp(log_ratio)
     return loss, {
@@ -123,6 +139,7 @@ def ppo_loss(params: networks.Params, batch: Batch, config: PPOConfig) -> tuple[
         "value_loss": vl,
         "entropy": ent,
         "action_change": change,
+        "action_sensitivity": sensitivity,
         "approx_kl": jnp.mean((ratio - 1.0) - log_ratio),
         "clip_frac": jnp.mean((jnp.abs(ratio - 1.0) > config.clip_eps).astype(jnp.float32)),
     }

@@ -56,6 +56,7 @@ LOSS_KEYS = (
     "approx_kl",
     "clip_frac",
     "action_change",
+    "action_sensitivity",
     "explained_variance",
 )
 

@@ -72,19 +72,22 @@ class IndifferentEnv(PointMassEnv):
         return obs, terms, done, info
 
 
+#: A short run on :class:`IndifferentEnv`.
+INDIFFERENT = PPOConfig(
+    envs_per_member=16,
+    rollout_steps=20,
+    minibatches=2,
+    total_env_steps=16 * 20 * 30,
+    actor_hidden=(32, 32),
+    lr=3e-3,
+    lr_schedule="constant",
+    init_log_std=-1.0,
+)
+
+
 @pytest.mark.slow
 def test_where_the_reward_is_indifferent_the_term_keeps_the_action_still():
-    cfg = PPOConfig(
-        envs_per_member=16,
-        rollout_steps=20,
-        minibatches=2,
-        total_env_steps=16 * 20 * 30,
-        actor_hidden=(32, 32),
-        lr=3e-3,
-        lr_schedule="constant",
-        init_log_std=-1.0,
-    )
-    w = np.array([[1.0, 1e6, 0.0]])
+    cfg, w = INDIFFERENT, np.array([[1.0, 1e6, 0.0]])
     change = {}
     for coef in (0.0, 1.0):
         r = train_population(
@@ -92,3 +95,40 @@ def test_where_the_reward_is_indifferent_the_term_keeps_the_action_still():
         )
         change[coef] = r.metrics["action_change"].iloc[-5:].mean()
     assert change[1.0] < 0.3 * change[0.0], change
+
+
+def test_the_spatial_term_is_the_mean_change_under_the_perturbation_and_enters_only_when_asked():
+    mean = jnp.array([[0.0, 0.0], [1.0, 1.0]])
+    near = jnp.array([[3.0, 4.0], [1.0, 1.0]])
+    assert float(losses.action_sensitivity(mean, near)) == pytest.approx(2.5, abs=1e-3)
+    cfg = PPOConfig(envs_per_member=2, rollout_steps=4, minibatches=1, total_env_steps=8)
+    params, plain = _batch(cfg, False)
+    near_batch = plain._replace(near_obs=plain.obs + 0.1)
+    loss0, m0 = losses.ppo_loss(params, plain, cfg)
+    loss1, m1 = losses.ppo_loss(params, near_batch, cfg)
+    assert np.isnan(float(m0["action_sensitivity"])) and float(m1["action_sensitivity"]) > 0
+    assert float(loss1) == pytest.approx(float(loss0), abs=1e-7)  # off by default
+    loss2, _ = losses.ppo_loss(params, near_batch, cfg.replace(spatial_coef=2.0))
+    want = float(loss0) + 2.0 * float(m1["action_sensitivity"])
+    assert float(loss2) == pytest.approx(want, abs=1e-6)
+    for bad in (dict(spatial_coef=-1.0), dict(spatial_sigma=0.0)):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            PPOConfig(**bad)
+
+
+@pytest.mark.slow
+def test_the_spatial_term_lowers_the_policys_gain_on_its_observation():
+    """Where the reward is indifferent, nothing asks the policy to react to what it observes,
+    so its gain on the observation is free; the term lowers it."""
+    cfg, w = INDIFFERENT.replace(spatial_sigma=0.3), np.array([[1.0, 1e6, 0.0]])
+    gain = {}
+    for coef in (0.0, 1.0):
+        r = train_population(
+            lambda n, s: IndifferentEnv(n, s), w, [0], cfg.replace(spatial_coef=coef)
+        )
+        assert np.isnan(r.metrics["action_sensitivity"]).all() == (coef == 0)
+        ck = r.checkpoints[0]
+        pol = ck.policy()
+        obs = np.random.default_rng(0).normal(size=(256, ck.obs_dim)).astype(np.float32)
+        gain[coef] = np.abs(pol(obs) - pol(obs + 0.1)).mean()
+    assert gain[1.0] < 0.5 * gain[0.0], gain
