@@ -59,6 +59,9 @@ LOSS_KEYS = (
     "action_sensitivity",
     "explained_variance",
 )
+#: The loss diagnostics that a diverged policy makes non-finite (the others may be NaN by
+#: design: ``action_sensitivity`` without ``spatial_coef``).
+DIVERGENCE_KEYS = tuple(k for k in LOSS_KEYS if k != "action_sensitivity")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -79,7 +79,7 @@ class PPOBackend:
         self, jobs: list, settings: Any, on_update: OnUpdate | None = None
     ) -> list[TrainOutput]:
         from evorew.pour.batch import BatchEnv
-        from evorew.ppo.train import LOSS_KEYS, train_population
+        from evorew.ppo.train import DIVERGENCE_KEYS, train_population
 
         ppo = settings.ppo.scaled(jobs[0].train_fraction)
         init = [None if j.init is None else _load_checkpoint(j.init) for j in jobs]
@@ -97,7 +97,7 @@ class PPOBackend:
         for m, ck in enumerate(result.checkpoints):
             met = result.metrics[result.metrics["member"] == m]
             met = met.drop(columns="member").reset_index(drop=True)
-            losses = met[[k for k in LOSS_KEYS if k in met]].to_numpy(float)
+            losses = met[[k for k in DIVERGENCE_KEYS if k in met]].to_numpy(float)
             diverged = "" if np.isfinite(losses).all() else "non-finite PPO losses"
             steps = int(met["env_steps"].max()) if len(met) else 0
             outs.append(TrainOutput(_checkpoint_bytes(ck), met, steps, diverged))
