@@ -130,9 +130,9 @@ class PPOConfig:
     policy with its own pose (holding its joint-position input from 6 s on stops them), and
     their policies have the largest gains on it (``benchmarks/late_motion.py``, BENCHMARKS.md
     "Session 14"); a loop of lower gain settles. At 1.0 on the default recipe (w_t 1, 10,
-    100 s; seeds 0, 1) 8 of 60 evaluation episodes failed *at rest*, against 21 without it,
-    and 35 of 60 met the rubric, against 29; the fill still drifts late on some seeds. Not
-    yet the default: the shipped baseline was trained without it. 0: off (CleanRL)."""
+    100 s; seeds 0, 1, 2) 10 of 90 evaluation episodes failed *at rest*, against 21 without
+    it, and 53 of 90 met the rubric, against 45; the fill still drifts late on some seeds.
+    Not yet the default: the shipped baseline was trained without it. 0: off (CleanRL)."""
     spatial_sigma: float = 0.05
     """Std of the perturbation ``e`` of ``spatial_coef``, in normalised observation units
     (the running-std scale the policy sees)."""
