@@ -115,8 +115,8 @@ class PPOConfig:
     consecutive steps of one episode, added to the loss. It regularises the learner, not the
     reward: where the reward prices nothing (after the pour, at a small w_t everything but
     the effort, and the effort of moving a glass slowly is within 0.2 % of holding it still;
-    BENCHMARKS.md) the unregularised mean drifts with the time input and the glass creeps or
-    waves; the term keeps it still there, and elsewhere trades a little against the surrogate.
+    BENCHMARKS.md) the unregularised mean drifts and the glass creeps or waves; the term
+    keeps it still there, and elsewhere trades a little against the surrogate.
     On the pour it did not keep the end still: at 1.0 it broke the slow pour (session 8), and
     at 0.2 on the default recipe 22 of 60 evaluation episodes still failed *at rest*, against
     21 without it (BENCHMARKS.md, "Session 13"). What moves those glasses is not the time
