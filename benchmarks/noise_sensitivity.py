@@ -12,7 +12,10 @@ Per checkpoint and per log-std (the anneal's range, ``PPOConfig.init_log_std`` -
 ``final_log_std`` -4.5), evaluates the policy with its mean replaced by a sample at that std,
 drawn exactly as in training (``Checkpoint.policy(deterministic=False)``: clipped, the
 checkpoint's ``noise_correlation``), over the same randomised episodes, and prints the
-rubric's count, the fill and the time to target; "mean" is the deterministic evaluation.
+rubric's count, the fill, where the liquid ends (the mean shares left in the glass, in the
+container, on its rim and spilled: a policy whose stream meets the rim can land it either side
+by a small zero-mean noise, BENCHMARKS.md "Session 15") and the time to target; "mean" is the
+deterministic evaluation.
 
     python benchmarks/noise_sensitivity.py CHECKPOINT... [--episodes 20] [--log-stds=-4.5,-3.0,-2.0]
 """
@@ -27,6 +30,7 @@ import numpy as np
 
 from evorew.behaviour.rubric import checks
 from evorew.pour.config import TaskConfig
+from evorew.pour.episode import OUTCOMES
 from evorew.pour.evaluate import evaluate
 from evorew.ppo.checkpoint import Checkpoint
 
@@ -45,7 +49,9 @@ def summary(records) -> dict:
     fill = np.array([r["container_x"] for r in rows])
     ttt = np.array([r["time_to_target"] for r in rows], float)
     ttt = ttt[np.isfinite(ttt)]
+    ends = np.array([r.outcomes[-1] / r.outcomes[-1].sum() for r in records]).mean(axis=0)
     return {
+        "ends": dict(zip(OUTCOMES, ends.tolist(), strict=True)),
         "achieved": int(sum(r["achieved"] for r in rows)),
         "fill_median": float(np.median(fill)),
         "fill_mean": float(fill.mean()),
@@ -64,7 +70,10 @@ def main(argv: list[str] | None = None) -> int:
     stds = [float(s) for s in args.log_stds.split(",") if s]
     task = TaskConfig()
     print(f"{args.episodes} randomised episodes per row (seed {EVAL_SEED}), default task")
-    print("checkpoint | noise log-std | achieved | fill median / mean / sd x | time to target s")
+    print(
+        "checkpoint | noise log-std | achieved | fill median / mean / sd x | "
+        f"{' / '.join(OUTCOMES)} at the end | time to target s"
+    )
     for path in args.checkpoints:
         if not path.is_file():
             raise SystemExit(f"no checkpoint at {path}")
@@ -75,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"{path.stem} | {'mean' if ls is None else f'{ls:+.1f}':>5} | "
                 f"{s['achieved']:3d}/{args.episodes} | {s['fill_median']:.3f} / "
-                f"{s['fill_mean']:.3f} / {s['fill_sd']:.3f} | {s['ttt']:.2f} "
+                f"{s['fill_mean']:.3f} / {s['fill_sd']:.3f} | "
+                f"{' / '.join(f'{v:.2f}' for v in s['ends'].values())} | {s['ttt']:.2f} "
                 f"({s['reached']} reach it)",
                 flush=True,
             )

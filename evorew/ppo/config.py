@@ -8,8 +8,9 @@ from typing import Any
 #: Hidden-layer activations the networks accept.
 ACTIVATIONS = ("tanh", "relu", "elu", "silu")
 #: Learning-rate schedules: ``linear`` anneals to 0 over the run, ``constant`` keeps ``lr``,
+#: ``anneal`` keeps it until the noise anneal starts and then falls to 0 by the run's end,
 #: ``adaptive`` follows the policy's KL divergence per update (see ``PPOConfig.lr_schedule``).
-LR_SCHEDULES = ("linear", "constant", "adaptive")
+LR_SCHEDULES = ("linear", "constant", "anneal", "adaptive")
 #: The bounds of the ``adaptive`` learning rate (rsl_rl's).
 ADAPTIVE_LR_RANGE = (1e-5, 1e-2)
 
@@ -57,7 +58,14 @@ class PPOConfig:
     lr: float = 3e-4
     """Adam learning rate at the start of training (> 0)."""
     lr_schedule: str = "linear"
-    """``linear`` (anneal to 0 over ``total_env_steps``), ``constant``, or ``adaptive``: the
+    """``linear`` (anneal to 0 over ``total_env_steps``), ``constant``, ``anneal`` (constant for
+    the first ``anneal_start`` of the run, where the noise anneal begins, then linear to 0 at
+    its end: once the noise is small the policy gradient has lost its direction,
+    ``benchmarks/gradient_snr.py``, and a step of constant size walks the policy; under
+    ``constant`` the KL per update at the final noise is 3.6x what it is before the anneal,
+    with a fifth of the samples clipped; with ``anneal`` it is 1.4x, but on the pour the rubric
+    count stays where it was, 36 of 60 episodes against 35, because the policies that fail are
+    lost during the anneal itself, BENCHMARKS.md "Session 15"), or ``adaptive``: the
     KL-adaptive rate of rsl_rl (Rudin et al., CoRL 2021; the PPO of Isaac Lab's task configs,
     ``schedule="adaptive"``, ``desired_kl=0.01``), starting at ``lr``: before every minibatch
     step, the rate is divided by 1.5 when that minibatch's KL divergence from the rollout's

@@ -58,6 +58,15 @@ def lr_schedule(config: PPOConfig) -> optax.Schedule:
     if config.lr_schedule == "constant":
         return optax.constant_schedule(config.lr)
     steps = config.num_updates * config.epochs * config.minibatches
+    if config.lr_schedule == "anneal":
+        start = round(config.anneal_start * steps)
+        return optax.join_schedules(
+            [
+                optax.constant_schedule(config.lr),
+                optax.linear_schedule(config.lr, 0.0, steps - start),
+            ],
+            [start],
+        )
     return optax.linear_schedule(config.lr, 0.0, steps)
 
 

@@ -53,10 +53,28 @@ class FakeBackendConfig:
     """Control steps per fake evaluation episode."""
 
 
+#: The value each key had before it existed, for configs saved before then: a run saved before
+#: ``t_scale`` mutated w_t additively; one saved before ``ppo.spatial_coef`` trained without
+#: CAPS's spatial term. A missing key must not take today's default, which may differ, or a
+#: resumed run would train its remaining candidates on another recipe without a word.
+BEFORE_THE_KEY: dict = {"t_scale": "additive", "ppo": {"spatial_coef": 0.0, "spatial_sigma": 0.05}}
+
+
 def saved_defaults(saved: dict) -> dict:
-    """``saved`` (a run.json config) with the values its keys had before they existed: a run
-    saved before ``t_scale`` mutated w_t additively."""
-    return {"t_scale": "additive", **saved}
+    """``saved`` (a run.json config) with :data:`BEFORE_THE_KEY`'s values for the keys it
+    lacks (nested sections too)."""
+    return _fill(BEFORE_THE_KEY, saved)
+
+
+def _fill(before: dict, saved: dict) -> dict:
+    out = {**saved}
+    for key, old in before.items():
+        if isinstance(old, dict):
+            if isinstance(saved.get(key), dict):
+                out[key] = _fill(old, saved[key])
+        elif key not in saved:
+            out[key] = old
+    return out
 
 
 @dataclasses.dataclass(frozen=True)

@@ -42,5 +42,9 @@ def test_the_benchmark_prints_one_row_per_std_and_refuses_a_missing_file(capsys,
     rows = [line for line in out if line.startswith("baseline_pour |")]
     assert [r.split("|")[1].strip() for r in rows] == ["mean", "-3.0"]
     assert all("/2 |" in r for r in rows)
+    for r in rows:  # where the liquid ends: glass / container / rim / spilled, shares summing to 1
+        shares = [float(v) for v in r.split("|")[4].split("/")]
+        assert len(shares) == 4 and sum(shares) == pytest.approx(1.0, abs=0.02)
+        assert shares[1] > 0.5  # the baseline pours most of it into the container
     with pytest.raises(SystemExit, match="no checkpoint at"):
         bench.main([str(tmp_path / "missing.npz")])

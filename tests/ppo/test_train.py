@@ -261,3 +261,23 @@ def test_the_adaptive_rate_follows_the_kl_and_survives_a_checkpoint(tmp_path):
     assert lr(back.opt_state) == lr(res.checkpoints[0].opt_state)
     with pytest.raises(ValueError, match="desired_kl"):
         cfg.replace(desired_kl=0.0)
+
+
+def test_the_anneal_rate_holds_until_the_noise_anneal_and_then_falls_to_zero():
+    """``lr_schedule = "anneal"``: the rate is ``lr`` for the first ``anneal_start`` of the
+    run's optimiser steps, then falls linearly to 0 at the last one; training logs it."""
+    from evorew.ppo.learner import lr_schedule
+
+    cfg = TINY.replace(
+        lr_schedule="anneal", lr=1e-3, anneal_start=0.5, keep="last", total_env_steps=800
+    )
+    steps = cfg.num_updates * cfg.epochs * cfg.minibatches  # 10 updates x 4 = 40
+    f = lr_schedule(cfg)
+    assert [float(f(s)) for s in (0, 19, 20)] == pytest.approx([1e-3] * 3)
+    assert float(f(30)) == pytest.approx(5e-4) and float(f(steps)) == 0.0
+    w = np.array([[10.0, 10.0, 0.0]], np.float32)
+    res = train_population(make_env, w, [0], cfg, progress=False)
+    logged = res.metrics.sort_values("update")["lr"].to_numpy()
+    s = np.arange(cfg.num_updates) * cfg.epochs * cfg.minibatches
+    np.testing.assert_allclose(logged, 1e-3 * np.minimum(1.0, (steps - s) / 20), rtol=1e-5)
+    assert logged[-1] < logged[5] == pytest.approx(1e-3)

@@ -8,7 +8,7 @@ import pytest
 
 from evorew.config import ConfigError, from_dict, load_config, parse_value, to_dict
 from evorew.reward import RewardWeights
-from evorew.search.config import SearchConfig
+from evorew.search.config import SearchConfig, saved_defaults
 
 
 def test_toml_file_and_overrides_reach_nested_sections(tmp_path):
@@ -111,3 +111,16 @@ def test_a_run_saved_before_t_scale_existed_reads_back_additive():
     assert cfg.t_scale == "additive" and cfg.grid().w_t == (1.0, 2.5, 4.0, 5.5, 7.0)
     saved = to_dict(SearchConfig())
     assert SearchConfig.from_saved(saved) == SearchConfig()  # a new run keeps its log scale
+
+
+def test_a_run_saved_before_the_spatial_term_existed_resumes_without_it():
+    """A run.json written before ``ppo.spatial_coef`` existed trained without the term: it
+    reads back 0 whatever today's default is, and a saved value is kept."""
+    on = SearchConfig(ppo=SearchConfig().ppo.replace(spatial_coef=1.0, spatial_sigma=0.1))
+    old = to_dict(on)
+    del old["ppo"]["spatial_coef"], old["ppo"]["spatial_sigma"]
+    assert saved_defaults(old)["ppo"]["spatial_coef"] == 0.0  # not left to today's default
+    back = SearchConfig.from_saved(old)
+    assert back.ppo.spatial_coef == 0.0 and back.ppo.spatial_sigma == 0.05
+    assert back.ppo.replace(spatial_coef=1.0, spatial_sigma=0.1) == on.ppo
+    assert SearchConfig.from_saved(to_dict(on)) == on
