@@ -14,8 +14,11 @@ drawn exactly as in training (``Checkpoint.policy(deterministic=False)``: clippe
 checkpoint's ``noise_correlation``), over the same randomised episodes, and prints the
 rubric's count, the fill, where the liquid ends (the mean shares left in the glass, in the
 container, on its rim and spilled: a policy whose stream meets the rim can land it either side
-by a small zero-mean noise, BENCHMARKS.md "Session 15") and the time to target; "mean" is the
-deterministic evaluation.
+by a small zero-mean noise, BENCHMARKS.md "Session 15"), where the glass pours from (its lip
+relative to the episode's container centre, ``evorew.behaviour.motion.pour_lip``: mean and sd
+over the episodes, cm; the walls are at +-6.5 cm, and a policy that cannot see the container's
++-2 cm shift pours from one place, BENCHMARKS.md "Session 16") and the time to target; "mean"
+is the deterministic evaluation.
 
     python benchmarks/noise_sensitivity.py CHECKPOINT... [--episodes 20] [--log-stds=-4.5,-3.0,-2.0]
 """
@@ -28,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from evorew.behaviour.motion import pour_lip
 from evorew.behaviour.rubric import checks
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import OUTCOMES
@@ -50,7 +54,12 @@ def summary(records) -> dict:
     ttt = np.array([r["time_to_target"] for r in rows], float)
     ttt = ttt[np.isfinite(ttt)]
     ends = np.array([r.outcomes[-1] / r.outcomes[-1].sum() for r in records]).mean(axis=0)
+    lips = np.array([list(pour_lip(r).values()) for r in records], float)
+    lips = lips[np.isfinite(lips).all(axis=1)]
+    lip = (lips.mean(0), lips.std(0)) if len(lips) else (np.full(2, np.nan), np.full(2, np.nan))
     return {
+        "lip_cm": {"x": 100 * float(lip[0][0]), "y": 100 * float(lip[0][1])},
+        "lip_sd_cm": {"x": 100 * float(lip[1][0]), "y": 100 * float(lip[1][1])},
         "ends": dict(zip(OUTCOMES, ends.tolist(), strict=True)),
         "achieved": int(sum(r["achieved"] for r in rows)),
         "fill_median": float(np.median(fill)),
@@ -72,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.episodes} randomised episodes per row (seed {EVAL_SEED}), default task")
     print(
         "checkpoint | noise log-std | achieved | fill median / mean / sd x | "
-        f"{' / '.join(OUTCOMES)} at the end | time to target s"
+        f"{' / '.join(OUTCOMES)} at the end | lip x, y cm (sd) | time to target s"
     )
     for path in args.checkpoints:
         if not path.is_file():
@@ -85,7 +94,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"{path.stem} | {'mean' if ls is None else f'{ls:+.1f}':>5} | "
                 f"{s['achieved']:3d}/{args.episodes} | {s['fill_median']:.3f} / "
                 f"{s['fill_mean']:.3f} / {s['fill_sd']:.3f} | "
-                f"{' / '.join(f'{v:.2f}' for v in s['ends'].values())} | {s['ttt']:.2f} "
+                f"{' / '.join(f'{v:.2f}' for v in s['ends'].values())} | "
+                f"{s['lip_cm']['x']:+.1f} ({s['lip_sd_cm']['x']:.1f}), "
+                f"{s['lip_cm']['y']:+.1f} ({s['lip_sd_cm']['y']:.1f}) | {s['ttt']:.2f} "
                 f"({s['reached']} reach it)",
                 flush=True,
             )

@@ -200,3 +200,39 @@ def pour_offset(record: EpisodeRecord) -> dict[str, float]:
     xy = glass_world_pos(record)[pouring, :2] - np.asarray(box["center"], dtype=float)[:2]
     d = float(np.median(np.linalg.norm(xy, axis=1)))
     return {"pour_offset": d, "pour_offset_ratio": d / float(np.min(box["inner_half"]))}
+
+
+def pour_lip(record: EpisodeRecord) -> dict[str, float]:
+    """Where the glass pours from: its lip, relative to the episode's container centre.
+
+    The lip is the lowest point of the mouth's inner edge: from the mouth's centre (the glass
+    centre plus the inner half-height along the glass axis), along the mouth plane's steepest
+    descent, out to the square mouth's edge (inner half-width ``GLASS_INNER_HALF``). Where
+    the liquid leaves the glass, whatever the tilt or the turn. ``lip_x`` and ``lip_y`` (m, world
+    axes: x away from the robot) are its medians over the :func:`pouring_steps`; with the
+    container's inner half-width (``meta["container"]["inner_half"]``, the walls at +-1 of it)
+    they say whether a trickle, which falls almost straight down, lands inside. NaN when the
+    glass never pours. (A slow pour whose lip sits past the near wall lands its trickle on the
+    rim, BENCHMARKS.md "Session 16".)"""
+    # the glass's size from the task's props, imported here: they come with dm_control, which
+    # the rest of the labeller does not need
+    from evorew.pour.props import GLASS_INNER_HALF, GLASS_INNER_HALF_HEIGHT
+
+    pouring = pouring_steps(record)
+    if not pouring.any():
+        return {"lip_x": np.nan, "lip_y": np.nan}
+    q = np.asarray(record.glass_quat, dtype=float)[pouring]
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    # columns of the rotation matrix: the glass's x, y and z (its axis) in the world
+    ex = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1)
+    ey = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1)
+    ez = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
+    down = np.array([0.0, 0.0, -1.0]) - ez * (-ez[:, 2:3])  # gravity in the mouth's plane
+    norm = np.linalg.norm(down, axis=1, keepdims=True)
+    # upright (no descent in the plane): the lip is the mouth's centre
+    down = np.where(norm > 1e-9, down / np.maximum(norm, 1e-12), 0.0)
+    reach = np.maximum(np.abs(np.sum(down * ex, 1)), np.abs(np.sum(down * ey, 1)))
+    out = np.where(reach > 1e-9, GLASS_INNER_HALF / np.maximum(reach, 1e-12), 0.0)
+    lip = glass_world_pos(record)[pouring] + ez * GLASS_INNER_HALF_HEIGHT + down * out[:, None]
+    rel = lip[:, :2] - np.asarray(record.meta["container"]["center"], dtype=float)[:2]
+    return {"lip_x": float(np.median(rel[:, 0])), "lip_y": float(np.median(rel[:, 1]))}

@@ -166,6 +166,41 @@ def test_pour_offset_from_the_glass_position_while_pouring():
     assert np.isnan(F.pour_offset(record())["pour_offset"])
 
 
+def test_the_lip_is_the_mouths_lowest_edge_relative_to_the_container():
+    """A glass rolled 90 degrees pours from the mouth's lower edge: half its inner height
+    along the axis, half its inner width down; turned about the vertical, the lip turns with
+    it; a glass that never pours has no lip."""
+    from evorew.behaviour.motion import pour_lip
+    from evorew.pour.props import GLASS_INNER_HALF as A
+    from evorew.pour.props import GLASS_INNER_HALF_HEIGHT as H
+
+    cls = np.array([CONTAINER] * 10 + [GLASS] * 22)
+    release = np.where(cls == GLASS, np.inf, 2.0 + 0.1 * np.arange(32))
+    ee = np.zeros((len(T), 3))
+    ee[:, 0] = 0.02  # 2 cm forward of the start, which is at y = 0
+    cx, cy = synth.BOX["center"][:2]
+    rpy = np.zeros((len(T), 3))
+    rpy[:, 0] = np.pi / 2  # rolled about x: the axis points to -y
+    lip = pour_lip(record(ee=ee, rpy=rpy, cls=cls, release=release))
+    start_x = synth.meta()["ee_init_pos"][0]
+    assert lip["lip_x"] == pytest.approx(start_x + 0.02 - cx, abs=1e-9)
+    assert lip["lip_y"] == pytest.approx(-H - cy, abs=1e-9)
+    # the same roll after a quarter turn about the vertical: the axis points to +x
+    rpy[:, 2] = np.pi / 2
+    lip = pour_lip(record(ee=ee, rpy=rpy, cls=cls, release=release))
+    assert lip["lip_x"] == pytest.approx(start_x + 0.02 + H - cx, abs=1e-9)
+    assert lip["lip_y"] == pytest.approx(-cy, abs=1e-9)
+    # tipped past horizontal (120 degrees), the lowest edge is below the mouth's centre
+    # and behind it, toward the glass: cos(30 deg) A down and sin(30 deg) A back (the mouth's
+    # edge is the square's side, reached along its own axis)
+    rpy[:, 2] = 0.0
+    rpy[:, 0] = np.radians(120)
+    lip = pour_lip(record(ee=ee, rpy=rpy, cls=cls, release=release))
+    below_and_back = -H * np.sin(np.radians(120)) + A * np.sin(np.radians(30))
+    assert lip["lip_y"] == pytest.approx(below_and_back - cy, abs=1e-9)
+    assert np.isnan(pour_lip(record())["lip_x"])
+
+
 def test_spread_of_spilled_particles():
     cls = np.array([SPILLED] * 2 + [GLASS] * 30)
     c = np.array(synth.BOX["center"])

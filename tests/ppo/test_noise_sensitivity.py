@@ -46,5 +46,8 @@ def test_the_benchmark_prints_one_row_per_std_and_refuses_a_missing_file(capsys,
         shares = [float(v) for v in r.split("|")[4].split("/")]
         assert len(shares) == 4 and sum(shares) == pytest.approx(1.0, abs=0.02)
         assert shares[1] > 0.5  # the baseline pours most of it into the container
+        # and from inside the walls (+-6.5 cm): its lip, x and y relative to the centre
+        lip = [float(v.split("(")[0]) for v in r.split("|")[5].split(",")]
+        assert len(lip) == 2 and all(abs(v) < 6.5 for v in lip), r
     with pytest.raises(SystemExit, match="no checkpoint at"):
         bench.main([str(tmp_path / "missing.npz")])
