@@ -103,9 +103,9 @@ class PPOConfig:
     last rollouts act almost as the deterministic policy that is evaluated and shipped, while
     the learning rate is still large enough to adapt the pour to the smaller noise; None: no
     cap (CleanRL). The pour recipe anneals to -4.5; stopped at -2.9 (std 0.055), with the
-    spatial term, 46 of 60 rubric episodes met against 34-36 for -3.5 and -4.5, the slow pour
-    of w_t = 100 seed 1 kept for the first time, w_t = 1 seed 0 still underfilling; a constant
-    -2.9 from the start never found the fast pour (BENCHMARKS.md, "Session 16")."""
+    spatial term, 61 of 90 rubric episodes over three seeds met against 53, all three weights
+    met on one seed of three; a constant -2.9 from the start never found the fast pour
+    (BENCHMARKS.md, "Session 16")."""
     anneal_start: float = 0.0
     """Share of the run, in [0, 1), before the ``final_log_std`` ceiling starts to fall."""
     anneal_end: float = 1.0
