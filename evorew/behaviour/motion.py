@@ -227,7 +227,7 @@ def pour_lip(record: EpisodeRecord) -> dict[str, float]:
     ex = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], -1)
     ey = np.stack([2 * (x * y - w * z), 1 - 2 * (x * x + z * z), 2 * (y * z + w * x)], -1)
     ez = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
-    down = np.array([0.0, 0.0, -1.0]) - ez * (-ez[:, 2:3])  # gravity in the mouth's plane
+    down = np.array([0.0, 0.0, -1.0]) + ez * ez[:, 2:3]  # gravity's part in the mouth's plane
     norm = np.linalg.norm(down, axis=1, keepdims=True)
     # upright (no descent in the plane): the lip is the mouth's centre
     down = np.where(norm > 1e-9, down / np.maximum(norm, 1e-12), 0.0)
