@@ -206,8 +206,11 @@ def main() -> None:
     w_ts = tuple(float(v) for v in args.w_t.split(",")) if args.w_t else W_T
     w_es = tuple(float(v) for v in args.w_e.split(",")) if args.w_e else W_E
     still = _hold_effort(config)
-    print("\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s)")
-    print("w_e \\ w_t | " + " | ".join(f"{w:>13.1f}" for w in w_ts))
+    print(
+        "\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s) mean return "
+        "(a learnt policy that earns less under the same weights has not found this optimum)"
+    )
+    print("w_e \\ w_t | " + " | ".join(f"{w:>19.1f}" for w in w_ts))
     streams = {}
     accurate = []
     for we in w_es:
@@ -219,14 +222,14 @@ def main() -> None:
             w_best = max(means, key=means.get)
             k = (r["omega"] == w_best) & (r["stop"] == best[w_best])
             if means[w_best] < -we * still:
-                cells.append(f"{'none':>13}")
+                cells.append(f"{'none':>19}")
                 streams[we, wt] = np.nan
             else:
                 streams[we, wt] = float(np.nanmedian(r["stream"][k]))
                 fill = r["fill"][k]
                 accurate.append(np.mean((fill >= ACCURATE[0]) & (fill <= ACCURATE[1])))
-                cells.append(f"{w_best:5.2f} ({streams[we, wt]:4.2f})")
-        print(f"{we:9.2f} | " + " | ".join(f"{c:>13}" for c in cells))
+                cells.append(f"{w_best:5.2f} ({streams[we, wt]:4.2f}) {means[w_best]:5.2f}")
+        print(f"{we:9.2f} | " + " | ".join(f"{c:>19}" for c in cells))
     if accurate:
         # item 3's rubric asks >= 8 of 10 episodes accurate: the reward's optimum must allow it
         print(

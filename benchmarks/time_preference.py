@@ -47,13 +47,14 @@ from evorew.pour.evaluate import evaluate
 from evorew.ppo.checkpoint import Checkpoint
 from evorew.ppo.config import POUR_BASELINE, PPOConfig
 from evorew.ppo.train import train_population
-from evorew.reward import RewardWeights
+from evorew.reward import RewardWeights, reward
 
 EVAL_SEED = 12345
 
 
-def summarise(records) -> dict:
-    """The figures reported per policy, from its evaluation records."""
+def summarise(records, weights: RewardWeights) -> dict:
+    """The figures reported per policy, from its evaluation records; ``weights`` the reward the
+    policy was trained on, under which its mean return over the episodes is scored."""
     rows = [checks(r) for r in records]
     last = [r.time >= r.time[-1] - 1.0 for r in records]
     ee = np.array([r.ee_pos[m].mean(0) for r, m in zip(records, last)])
@@ -73,6 +74,9 @@ def summarise(records) -> dict:
         "stream": _median([r["stream_s"] for r in rows]),
         "fill": float(np.median([r["container_x"] for r in rows])),
         "effort": float(np.mean([r.effort.sum() for r in records])),
+        "return": float(
+            np.mean([reward(r.accuracy, r.time, r.effort, weights).sum() for r in records])
+        ),
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
     }
@@ -87,14 +91,14 @@ def _median(values) -> float:
 
 HEADER = (
     "  w_t |  w_e | seed | achieved | time to target s | stream s | fill x | effort | "
-    "parked x, z m | spill | tilt 5/9/10 s deg | failed checks (episodes)"
+    "return | parked x, z m | spill | tilt 5/9/10 s deg | failed checks (episodes)"
 )
 
 
 def row(wt: float, we: float, s: int, r: dict) -> str:
     return (
         f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
-        f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | "
+        f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | {r['return']:6.2f} | "
         f"{r['park_x']:+.3f}, {r['park_z']:+.3f} | {r['spill']:5.2f} | "
         f"{r['tilt_5']:5.0f}/{r['tilt_9']:3.0f}/{r['tilt_end']:3.0f} | {r['fails']}"
     )
@@ -106,13 +110,36 @@ def checks_only(folder: Path, task: TaskConfig) -> None:
     if not files:
         raise SystemExit(f"no wt*-we*-s*.npz checkpoints in {folder}: give a --save-dir's folder")
     print(f"task {task}\n{HEADER}")
+    out = {}
     for f in files:
         m = re.fullmatch(r"wt([\d.]+)-we([\d.]+)-s(\d+)\.npz", f.name)
         if m is None:
             continue
         wt, we, s = float(m[1]), float(m[2]), int(m[3])
         recs = evaluate(Checkpoint.load(f).policy(), 10, EVAL_SEED, task, f"policy:{f.stem}")
-        print(row(wt, we, s, summarise(recs)), flush=True)
+        out[(wt, we, s)] = summarise(recs, RewardWeights(w_t=wt, w_e=we))
+        print(row(wt, we, s, out[(wt, we, s)]), flush=True)
+    print_preference(out)
+
+
+def print_preference(out: dict) -> None:
+    """Per weight pair with seeds that meet the rubric (>= 8/10) and seeds that do not: does
+    the reward rank them so? A failing policy that earns more than a passing one under the same
+    weights follows the reward, and the rubric's failure there is the reward's preference, not
+    a learning failure (BENCHMARKS.md "Session 17")."""
+    for wt, we in dict.fromkeys((wt, we) for wt, we, _ in out):
+        runs = {s: r for (a, b, s), r in out.items() if (a, b) == (wt, we)}
+        good = {s: r["return"] for s, r in runs.items() if r["achieved"] >= 8}
+        bad = {s: r["return"] for s, r in runs.items() if r["achieved"] < 8}
+        if not (good and bad):
+            continue
+        sg = max(good, key=good.get)
+        for sb, ret in bad.items():
+            verdict = "the reward prefers it" if ret > good[sg] else "a learning failure"
+            print(
+                f"w_t {wt:g}, w_e {we:g}: failing seed {sb} returns {ret:.2f}, the best passing "
+                f"(seed {sg}) {good[sg]:.2f}: {verdict}"
+            )
 
 
 def main() -> None:
@@ -189,8 +216,9 @@ def main() -> None:
         res.metrics.to_csv(Path(args.save_dir) / "metrics.csv", index=False)
     for (wt, we, s), ck in zip(members, res.checkpoints):
         recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")
-        r = out[(wt, we, s)] = summarise(recs)
+        r = out[(wt, we, s)] = summarise(recs, RewardWeights(base.w_a, wt, we))
         print(row(wt, we, s, r))
+    print_preference(out)
     w_ts = sorted({wt for wt, _ in pairs if _ == base.w_e})
     if len(w_ts) >= 2:
         lo, hi = w_ts[0], w_ts[-1]

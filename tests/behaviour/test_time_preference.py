@@ -52,3 +52,23 @@ def test_a_two_update_run_writes_its_path(monkeypatch, tmp_path, capsys):
     for a, b in zip(jax.tree.leaves(last.params), jax.tree.leaves(final.params)):
         np.testing.assert_array_equal(a, b)
     assert " 10.0 | 0.50 |    0 |" in capsys.readouterr().out
+
+
+def test_a_failing_policy_is_judged_against_the_passing_ones_return(capsys):
+    tp = load_script("benchmarks/time_preference.py")
+    out = {
+        (1.0, 0.5, 0): {"achieved": 4, "return": 1.95},  # fails, earns more: the reward's choice
+        (1.0, 0.5, 1): {"achieved": 8, "return": 1.85},
+        (1.0, 0.5, 2): {"achieved": 9, "return": 1.80},
+        (100.0, 0.5, 0): {"achieved": 10, "return": 7.80},
+        (100.0, 0.5, 2): {"achieved": 5, "return": 5.73},  # fails, earns less: not learnt
+        (10.0, 0.5, 0): {"achieved": 3, "return": 6.0},  # no passing seed: nothing to compare
+    }
+    tp.print_preference(out)
+    lines = capsys.readouterr().out.splitlines()
+    assert lines == [
+        "w_t 1, w_e 0.5: failing seed 0 returns 1.95, the best passing (seed 1) 1.85: "
+        "the reward prefers it",
+        "w_t 100, w_e 0.5: failing seed 2 returns 5.73, the best passing (seed 0) 7.80: "
+        "a learning failure",
+    ]
