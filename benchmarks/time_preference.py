@@ -19,13 +19,17 @@ one row per member and update, ``evorew.ppo.train.TrainResult``) there. ``--init
 fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of training from
 scratch, at ``--steps`` env steps each. ``--check DIR`` trains nothing: it
 evaluates the checkpoints a ``--save-dir DIR`` run wrote (``wt{w_t}-we{w_e}-s{seed}.npz``) on
-the task of the ``--task`` options. Each policy's row also gives the mean share spilled and the
-rubric's checks that failed (in how many episodes).
+the task of the ``--task`` options (``--episodes`` of them, 10 by default). Each policy's row
+also gives its mean return under its own weights, the mean share spilled and the rubric's
+checks that failed (in how many episodes). Last, for every weight pair where some seeds meet
+the rubric and some do not, whether the reward ranks the failing policy below the passing one
+(a learning failure) or not (the reward prefers it, or cannot tell them apart), paired over
+the same episodes (:func:`print_preference`).
 
     python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
         [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
         [--save-dir DIR [--snapshot-every N]]
-    python benchmarks/time_preference.py --check DIR [--task KEY=VALUE]
+    python benchmarks/time_preference.py --check DIR [--episodes 10] [--task KEY=VALUE]
 """
 
 from __future__ import annotations
@@ -63,23 +67,27 @@ def summarise(records, weights: RewardWeights) -> dict:
     )
     tilt = np.degrees([glass_tilt(r) for r in records])  # [episodes, T]
     at = [int(round(t / records[0].dt)) - 1 for t in (5.0, 9.0)]
-    return {
+    out = {
         "tilt_5": float(np.median(tilt[:, at[0]])),
         "tilt_9": float(np.median(tilt[:, at[1]])),
         "tilt_end": float(np.median(tilt[:, -1])),
         "spill": float(np.mean([r["spill"] for r in rows])),
         "fails": ", ".join(f"{k} {n}" for k, n in fails.most_common()) or "-",
         "achieved": int(sum(r["achieved"] for r in rows)),
+        "episodes": len(rows),
         "ttt": _median([r["time_to_target"] for r in rows]),
         "stream": _median([r["stream_s"] for r in rows]),
         "fill": float(np.median([r["container_x"] for r in rows])),
         "effort": float(np.mean([r.effort.sum() for r in records])),
-        "return": float(
-            np.mean([reward(r.accuracy, r.time, r.effort, weights).sum() for r in records])
+        "returns": [float(reward(r.accuracy, r.time, r.effort, weights).sum()) for r in records],
+        # the accuracy term's share of the return (the rest is -w_e E)
+        "accuracy_term": float(
+            np.mean([reward(r.accuracy, r.time, 0 * r.effort, weights).sum() for r in records])
         ),
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
     }
+    return {**out, "return": float(np.mean(out["returns"]))}
 
 
 def _median(values) -> float:
@@ -97,14 +105,15 @@ HEADER = (
 
 def row(wt: float, we: float, s: int, r: dict) -> str:
     return (
-        f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/10 | {r['ttt']:16.2f} | "
+        f"{wt:5.1f} | {we:4.2f} | {s:4d} | {r['achieved']:5d}/{r['episodes']:<2d} | "
+        f"{r['ttt']:16.2f} | "
         f"{r['stream']:8.2f} | {r['fill']:6.2f} | {r['effort']:6.2f} | {r['return']:6.2f} | "
         f"{r['park_x']:+.3f}, {r['park_z']:+.3f} | {r['spill']:5.2f} | "
         f"{r['tilt_5']:5.0f}/{r['tilt_9']:3.0f}/{r['tilt_end']:3.0f} | {r['fails']}"
     )
 
 
-def checks_only(folder: Path, task: TaskConfig) -> None:
+def checks_only(folder: Path, task: TaskConfig, episodes: int = 10) -> None:
     """Evaluate every ``wt{w_t}-we{w_e}-s{seed}.npz`` in ``folder`` and print its row."""
     files = sorted(folder.glob("wt*-we*-s*.npz"))
     if not files:
@@ -116,7 +125,8 @@ def checks_only(folder: Path, task: TaskConfig) -> None:
         if m is None:
             continue
         wt, we, s = float(m[1]), float(m[2]), int(m[3])
-        recs = evaluate(Checkpoint.load(f).policy(), 10, EVAL_SEED, task, f"policy:{f.stem}")
+        ck = Checkpoint.load(f)
+        recs = evaluate(ck.policy(), episodes, EVAL_SEED, task, f"policy:{f.stem}")
         out[(wt, we, s)] = summarise(recs, RewardWeights(w_t=wt, w_e=we))
         print(row(wt, we, s, out[(wt, we, s)]), flush=True)
     print_preference(out)
@@ -124,21 +134,31 @@ def checks_only(folder: Path, task: TaskConfig) -> None:
 
 def print_preference(out: dict) -> None:
     """Per weight pair with seeds that meet the rubric (>= 8/10) and seeds that do not: does
-    the reward rank them so? A failing policy that earns more than a passing one under the same
-    weights follows the reward, and the rubric's failure there is the reward's preference, not
-    a learning failure (BENCHMARKS.md "Session 17")."""
+    the reward rank them so? Each failing policy against the passing one that earns the most,
+    paired over the same evaluation episodes (mean difference of the returns +- its standard
+    error): a failing policy that earns more follows the reward, and the rubric's failure
+    there is the reward's preference, not a learning failure; within 2 standard errors the
+    reward cannot tell them apart (BENCHMARKS.md "Session 17")."""
     for wt, we in dict.fromkeys((wt, we) for wt, we, _ in out):
         runs = {s: r for (a, b, s), r in out.items() if (a, b) == (wt, we)}
-        good = {s: r["return"] for s, r in runs.items() if r["achieved"] >= 8}
-        bad = {s: r["return"] for s, r in runs.items() if r["achieved"] < 8}
+        good = {s: r for s, r in runs.items() if r["achieved"] >= 0.8 * r["episodes"]}
+        bad = {s: r for s, r in runs.items() if s not in good}
         if not (good and bad):
             continue
-        sg = max(good, key=good.get)
-        for sb, ret in bad.items():
-            verdict = "the reward prefers it" if ret > good[sg] else "a learning failure"
+        sg = max(good, key=lambda s: good[s]["return"])
+        for sb, r in bad.items():
+            d = np.subtract(r["returns"], good[sg]["returns"])
+            se = d.std(ddof=1) / np.sqrt(len(d))
+            if abs(d.mean()) <= 2 * se:
+                verdict = "the reward cannot tell them apart"
+            else:
+                verdict = "the reward prefers it" if d.mean() > 0 else "a learning failure"
+            acc = r["accuracy_term"] - good[sg]["accuracy_term"]
             print(
-                f"w_t {wt:g}, w_e {we:g}: failing seed {sb} returns {ret:.2f}, the best passing "
-                f"(seed {sg}) {good[sg]:.2f}: {verdict}"
+                f"w_t {wt:g}, w_e {we:g}: failing seed {sb} returns {r['return']:.2f}, the best "
+                f"passing (seed {sg}) {good[sg]['return']:.2f}; paired difference "
+                f"{d.mean():+.2f} +- {se:.2f} (accuracy term {acc:+.2f}, effort term "
+                f"{d.mean() - acc:+.2f}): {verdict}"
             )
 
 
@@ -161,6 +181,9 @@ def main() -> None:
         help="with --save-dir: write every member's policy every N updates to DIR/path",
     )
     ap.add_argument("--check", default=None, metavar="DIR", help="evaluate a --save-dir's policies")
+    ap.add_argument(
+        "--episodes", type=int, default=10, help="--check's evaluation episodes (item 3: 10)"
+    )
     args = ap.parse_args()
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
@@ -177,7 +200,7 @@ def main() -> None:
         ck = Checkpoint.load(Path(args.init_from))
         init = [ck] * len(members)
     if args.check:
-        checks_only(Path(args.check), task)
+        checks_only(Path(args.check), task, args.episodes)
         return
     if args.snapshot_every and not args.save_dir:
         raise SystemExit("--snapshot-every needs --save-dir: the snapshots go to DIR/path")

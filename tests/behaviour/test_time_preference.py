@@ -56,19 +56,36 @@ def test_a_two_update_run_writes_its_path(monkeypatch, tmp_path, capsys):
 
 def test_a_failing_policy_is_judged_against_the_passing_ones_return(capsys):
     tp = load_script("benchmarks/time_preference.py")
+
+    def policy(achieved, returns, accuracy_term=8.0):
+        mean = float(np.mean(returns))
+        return {
+            "achieved": achieved,
+            "episodes": 10,
+            "return": mean,
+            "returns": returns,
+            "accuracy_term": accuracy_term,
+        }
+
     out = {
-        (1.0, 0.5, 0): {"achieved": 4, "return": 1.95},  # fails, earns more: the reward's choice
-        (1.0, 0.5, 1): {"achieved": 8, "return": 1.85},
-        (1.0, 0.5, 2): {"achieved": 9, "return": 1.80},
-        (100.0, 0.5, 0): {"achieved": 10, "return": 7.80},
-        (100.0, 0.5, 2): {"achieved": 5, "return": 5.73},  # fails, earns less: not learnt
-        (10.0, 0.5, 0): {"achieved": 3, "return": 6.0},  # no passing seed: nothing to compare
+        # fails and earns more in every episode: the reward's choice
+        (1.0, 0.5, 0): policy(4, [2.0, 1.9, 2.1, 2.0], accuracy_term=7.9),
+        (1.0, 0.5, 1): policy(8, [1.8, 1.7, 1.9, 1.8]),
+        (1.0, 0.5, 2): policy(9, [1.7, 1.7, 1.8, 1.7]),
+        # more on average, but not episode by episode
+        (1.0, 0.5, 3): policy(2, [2.8, 0.8, 2.9, 0.9]),
+        (100.0, 0.5, 0): policy(10, [7.8, 7.7, 7.9, 7.8]),
+        (100.0, 0.5, 2): policy(5, [5.7, 5.6, 5.8, 5.9]),  # fails, earns less: not learnt
+        (10.0, 0.5, 0): policy(3, [6.0, 6.1, 6.0, 6.0]),  # no passing seed: nothing to compare
     }
     tp.print_preference(out)
     lines = capsys.readouterr().out.splitlines()
-    assert lines == [
-        "w_t 1, w_e 0.5: failing seed 0 returns 1.95, the best passing (seed 1) 1.85: "
+    assert [line.split(": ")[-1] for line in lines] == [
         "the reward prefers it",
-        "w_t 100, w_e 0.5: failing seed 2 returns 5.73, the best passing (seed 0) 7.80: "
+        "the reward cannot tell them apart",
         "a learning failure",
     ]
+    assert lines[0].startswith("w_t 1, w_e 0.5: failing seed 0 returns 2.00, the best passing")
+    assert "(seed 1) 1.80; paired difference +0.20 +- 0.00 (accuracy term -0.10," in lines[0]
+    assert "effort term +0.30)" in lines[0]
+    assert lines[2].startswith("w_t 100, w_e 0.5: failing seed 2")
