@@ -25,8 +25,14 @@ at its smallest (the issue asked for w_t = 7 s against 1 s, the ends of the firs
 grid is now 1-100 s on a log scale, ``evorew.search.config.SearchConfig.t_scale``, and the
 ratio is printed for the ``--w-t`` given).
 
+Effort's lever: the effort of holding the glass still across the command's position box
+(:func:`print_hold_efforts`), and ``--park-x``, which holds the glass at another place once
+the pour is over, so that the return-optimal pour per weight pair can be compared with and
+without the cheapest place to wait (BENCHMARKS.md "Session 17").
+
     python benchmarks/reward_optimum.py [--episodes 20] [--seed 0] [--save raw.npz]
         [--w-t 1,7,30,100] [--w-e 0,0.5,1] [--stops 0.5,0.6] [--omegas 0.1,0.2,1.4]
+        [--park-x -0.15]
     python benchmarks/reward_optimum.py --load raw.npz --w-t 1,10,100   # re-analyse
 """
 
@@ -53,6 +59,9 @@ OMEGAS = (0.2, 0.35, 0.6, 0.8, 1.0, 1.2, 1.4, 1.7, 2.0, 2.5)
 STOPS = tuple(round(0.1 + 0.05 * i, 2) for i in range(18))
 PRE_TILT = 1.0
 REST_TILT = 0.3
+#: Seconds after the turn-back before the glass moves to ``--park-x``, so that the stream's
+#: last drops leave over the container.
+PARK_AFTER = 1.0
 #: The default grid's weights (``SearchConfig``: w_t 1-100 s on a log scale around 10 s).
 W_T = SearchConfig().grid().w_t
 W_E = SearchConfig().grid().w_e
@@ -67,8 +76,11 @@ def run(
     omegas=OMEGAS,
     pre_rate: float = np.inf,
     back_rate: float = np.inf,
+    park_x: float = 0.0,
 ) -> dict[str, np.ndarray]:
-    """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch.
+    """Run every (pace, stop) pair over ``episodes`` randomised episodes in one batch;
+    ``park_x`` (m, along the command's x): where the glass is held once the pour is over
+    (:data:`PARK_AFTER` after the turn-back), 0 at the home pose.
 
     Returns arrays over the batch: ``omega``, ``stop`` [N]; ``terms`` [T, N, 3]; ``fill``
     (final scale fraction), ``stream`` (s), ``effort`` [N]."""
@@ -82,10 +94,12 @@ def run(
     lo, hi = actions.pose_limits(config)
     tilt = np.zeros(n)
     back = np.zeros(n, bool)
+    since_back = np.zeros(n)
     terms, glass, inside = [], [], []
     dt = config.control_dt
     for _ in range(config.episode_steps):
         back |= env.scale_display >= stop
+        since_back = np.where(back, since_back + dt, 0.0)
         ahead = np.where(
             tilt < PRE_TILT, np.minimum(tilt + pre_rate * dt, PRE_TILT), tilt + omega * dt
         )
@@ -93,6 +107,7 @@ def run(
         tilt = np.where(back, home, np.minimum(ahead, hi[3]))
         pose = np.zeros((n, 6))
         pose[:, 3] = tilt
+        pose[:, 0] = np.where(since_back > PARK_AFTER, park_x, 0.0)
         a = actions.action_from_pose(pose, config)
         _, t, _, _ = env.step(a)
         terms.append(t)
@@ -146,6 +161,13 @@ def main() -> None:
         "--stops", default=None, help="comma-separated turn-back rules (default: 0.10-0.95)"
     )
     ap.add_argument(
+        "--park-x",
+        type=float,
+        default=0.0,
+        help="hold the glass here (m along the pose's x; the box's back end is "
+        "-pose_position_range[0]) once the pour is over; default the home pose",
+    )
+    ap.add_argument(
         "--pre-rate",
         type=float,
         default=np.inf,
@@ -180,6 +202,7 @@ def main() -> None:
             omegas,
             args.pre_rate,
             args.back_rate,
+            args.park_x,
         )
         if args.save:
             np.savez_compressed(args.save, **r)
@@ -203,6 +226,7 @@ def main() -> None:
             f"{np.nanmedian(r['stream'][k]):8.2f} | {r['effort'][k].mean():8.2f}"
         )
     _print_slope(r, credit, best)
+    print_hold_efforts(config)
     w_ts = tuple(float(v) for v in args.w_t.split(",")) if args.w_t else W_T
     w_es = tuple(float(v) for v in args.w_e.split(",")) if args.w_e else W_E
     still = _hold_effort(config)
@@ -271,6 +295,27 @@ def _print_slope(r: dict, credit: np.ndarray, best: dict) -> None:
         f"credit ~ 1 - k / stream with k = {k_fit:.3f} s; the knee's {t_knee:.2f} s stream is "
         f"return-optimal up to w_t ~ T^2 / k = {t_knee**2 / max(k_fit, 1e-9):.1f} s"
     )
+
+
+def print_hold_efforts(config: TaskConfig) -> None:
+    """What holding the full glass upright and still costs, per 10 s episode, across the
+    command's position box: the effort term's lever on where a policy holds the glass (its
+    own links' weight and the glass's, ``TaskConfig.effort_gravity``)."""
+    px, _, pz = config.pose_position_range
+    spots = [(x, z) for x in (-px, 0.0, px) for z in (-pz, 0.0, pz)]
+    n = len(spots)
+    pose = np.zeros((n, 6))
+    pose[:, 0], pose[:, 2] = np.array(spots).T
+    env = BatchEnv(n, seed=7, config=config, autoreset=False)
+    a = actions.action_from_pose(pose, config)
+    total = np.zeros(n)
+    for _ in range(config.episode_steps):
+        _, t, _, _ = env.step(a)
+        total += t[:, 2]
+    print("\neffort E of holding the glass still for an episode, by x (rows) and z (cols), m:")
+    print("   x \\ z | " + " | ".join(f"{z:+6.2f}" for z in (-pz, 0.0, pz)))
+    for i, x in enumerate((-px, 0.0, px)):
+        print(f"   {x:+.2f} | " + " | ".join(f"{e:6.2f}" for e in total[3 * i : 3 * i + 3]))
 
 
 def _hold_effort(config: TaskConfig) -> float:

@@ -136,9 +136,12 @@ def print_preference(out: dict) -> None:
     """Per weight pair with seeds that meet the rubric (>= 8/10) and seeds that do not: does
     the reward rank them so? Each failing policy against the passing one that earns the most,
     paired over the same evaluation episodes (mean difference of the returns +- its standard
-    error): a failing policy that earns more follows the reward, and the rubric's failure
-    there is the reward's preference, not a learning failure; within 2 standard errors the
-    reward cannot tell them apart (BENCHMARKS.md "Session 17")."""
+    error, split into the accuracy and the effort terms). A failing policy the reward ranks
+    below the passing one is a learning failure. One it ranks above (or cannot tell apart)
+    shows that the reward does not pay for what the rubric checks there *between these two
+    policies*; whether the reward's optimum meets the rubric is for
+    ``benchmarks/reward_optimum.py`` to say, whose optimal pour's return bounds the reachable
+    return from below (BENCHMARKS.md "Session 17")."""
     for wt, we in dict.fromkeys((wt, we) for wt, we, _ in out):
         runs = {s: r for (a, b, s), r in out.items() if (a, b) == (wt, we)}
         good = {s: r for s, r in runs.items() if r["achieved"] >= 0.8 * r["episodes"]}
@@ -152,7 +155,11 @@ def print_preference(out: dict) -> None:
             if abs(d.mean()) <= 2 * se:
                 verdict = "the reward cannot tell them apart"
             else:
-                verdict = "the reward prefers it" if d.mean() > 0 else "a learning failure"
+                verdict = (
+                    "the reward ranks it above"
+                    if d.mean() > 0
+                    else "the reward ranks it below: a learning failure"
+                )
             acc = r["accuracy_term"] - good[sg]["accuracy_term"]
             print(
                 f"w_t {wt:g}, w_e {we:g}: failing seed {sb} returns {r['return']:.2f}, the best "

@@ -68,7 +68,7 @@ def test_a_failing_policy_is_judged_against_the_passing_ones_return(capsys):
         }
 
     out = {
-        # fails and earns more in every episode: the reward's choice
+        # fails and earns more in every episode: ranked above
         (1.0, 0.5, 0): policy(4, [2.0, 1.9, 2.1, 2.0], accuracy_term=7.9),
         (1.0, 0.5, 1): policy(8, [1.8, 1.7, 1.9, 1.8]),
         (1.0, 0.5, 2): policy(9, [1.7, 1.7, 1.8, 1.7]),
@@ -81,7 +81,7 @@ def test_a_failing_policy_is_judged_against_the_passing_ones_return(capsys):
     tp.print_preference(out)
     lines = capsys.readouterr().out.splitlines()
     assert [line.split(": ")[-1] for line in lines] == [
-        "the reward prefers it",
+        "the reward ranks it above",
         "the reward cannot tell them apart",
         "a learning failure",
     ]
