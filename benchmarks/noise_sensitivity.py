@@ -17,8 +17,10 @@ container, on its rim and spilled: a policy whose stream meets the rim can land 
 by a small zero-mean noise, BENCHMARKS.md "Session 15"), where the glass pours from (its lip
 relative to the episode's container centre, ``evorew.behaviour.motion.pour_lip``: mean and sd
 over the episodes, cm; the walls are at +-6.5 cm, and a policy that cannot see the container's
-+-2 cm shift pours from one place, BENCHMARKS.md "Session 16") and the time to target; "mean"
-is the deterministic evaluation.
++-2 cm shift pours from one place, BENCHMARKS.md "Session 16"), the time to target and the
+mean effort E per episode (a policy that waits in a cheap place can pay twice its mean's
+effort under the training noise, BENCHMARKS.md "Session 17"); "mean" is the deterministic
+evaluation.
 
     python benchmarks/noise_sensitivity.py CHECKPOINT... [--episodes 20] [--log-stds=-4.5,-3.0,-2.0]
 """
@@ -67,6 +69,7 @@ def summary(records) -> dict:
         "fill_sd": float(fill.std()),
         "ttt": float(np.median(ttt)) if len(ttt) else float("nan"),
         "reached": len(ttt),
+        "effort": float(np.mean([r.effort.sum() for r in records])),
     }
 
 
@@ -81,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{args.episodes} randomised episodes per row (seed {EVAL_SEED}), default task")
     print(
         "checkpoint | noise log-std | achieved | fill median / mean / sd x | "
-        f"{' / '.join(OUTCOMES)} at the end | lip x, y cm (sd) | time to target s"
+        f"{' / '.join(OUTCOMES)} at the end | lip x, y cm (sd) | time to target s | effort E"
     )
     for path in args.checkpoints:
         if not path.is_file():
@@ -97,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                 f"{' / '.join(f'{v:.2f}' for v in s['ends'].values())} | "
                 f"{s['lip_cm']['x']:+.1f} ({s['lip_sd_cm']['x']:.1f}), "
                 f"{s['lip_cm']['y']:+.1f} ({s['lip_sd_cm']['y']:.1f}) | {s['ttt']:.2f} "
-                f"({s['reached']} reach it)",
+                f"({s['reached']} reach it) | {s['effort']:.2f}",
                 flush=True,
             )
     return 0

@@ -49,5 +49,7 @@ def test_the_benchmark_prints_one_row_per_std_and_refuses_a_missing_file(capsys,
         # and from inside the walls (+-6.5 cm): its lip, x and y relative to the centre
         lip = [float(v.split("(")[0]) for v in r.split("|")[5].split(",")]
         assert len(lip) == 2 and all(abs(v) < 6.5 for v in lip), r
+        # the effort of an episode: what holding the arm still at home costs is ~3.4
+        assert 1.0 < float(r.split("|")[-1]) < 6.0, r
     with pytest.raises(SystemExit, match="no checkpoint at"):
         bench.main([str(tmp_path / "missing.npz")])
