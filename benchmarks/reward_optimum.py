@@ -303,15 +303,9 @@ def print_hold_efforts(config: TaskConfig) -> None:
     own links' weight and the glass's, ``TaskConfig.effort_gravity``)."""
     px, _, pz = config.pose_position_range
     spots = [(x, z) for x in (-px, 0.0, px) for z in (-pz, 0.0, pz)]
-    n = len(spots)
-    pose = np.zeros((n, 6))
+    pose = np.zeros((len(spots), 6))
     pose[:, 0], pose[:, 2] = np.array(spots).T
-    env = BatchEnv(n, seed=7, config=config, autoreset=False)
-    a = actions.action_from_pose(pose, config)
-    total = np.zeros(n)
-    for _ in range(config.episode_steps):
-        _, t, _, _ = env.step(a)
-        total += t[:, 2]
+    total = _hold_efforts(config, pose)
     print("\neffort E of holding the glass still for an episode, by x (rows) and z (cols), m:")
     print("   x \\ z | " + " | ".join(f"{z:+6.2f}" for z in (-pz, 0.0, pz)))
     for i, x in enumerate((-px, 0.0, px)):
@@ -320,16 +314,18 @@ def print_hold_efforts(config: TaskConfig) -> None:
 
 def _hold_effort(config: TaskConfig) -> float:
     """Effort of an episode that holds the glass still at the home pose (not pouring)."""
-    env = BatchEnv(4, seed=7, config=config, autoreset=False)
-    total = np.zeros(4)
+    return float(_hold_efforts(config, np.zeros((4, 6))).mean())
+
+
+def _hold_efforts(config: TaskConfig, pose: np.ndarray) -> np.ndarray:
+    """[N] effort E of an episode that holds the glass still at each pose [N, 6] (seed 7)."""
+    env = BatchEnv(len(pose), seed=7, config=config, autoreset=False)
+    a = actions.action_from_pose(pose, config)
+    total = np.zeros(len(pose))
     for _ in range(config.episode_steps):
-        _, t, _, _ = env.step(np.tile(_hold_action(config), (4, 1)))
+        _, t, _, _ = env.step(a)
         total += t[:, 2]
-    return float(total.mean())
-
-
-def _hold_action(config: TaskConfig) -> np.ndarray:
-    return actions.action_from_pose(np.zeros((1, 6)), config)[0]
+    return total
 
 
 if __name__ == "__main__":

@@ -23,8 +23,8 @@ the task of the ``--task`` options (``--episodes`` of them, 10 by default). Each
 also gives its mean return under its own weights, the mean share spilled and the rubric's
 checks that failed (in how many episodes). Last, for every weight pair where some seeds meet
 the rubric and some do not, whether the reward ranks the failing policy below the passing one
-(a learning failure) or not (the reward prefers it, or cannot tell them apart), paired over
-the same episodes (:func:`print_preference`).
+(a learning failure) or not (it ranks it above, or cannot tell them apart), paired over the
+same episodes (:func:`print_preference`).
 
     python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
         [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
@@ -80,14 +80,12 @@ def summarise(records, weights: RewardWeights) -> dict:
         "fill": float(np.median([r["container_x"] for r in rows])),
         "effort": float(np.mean([r.effort.sum() for r in records])),
         "returns": [float(reward(r.accuracy, r.time, r.effort, weights).sum()) for r in records],
-        # the accuracy term's share of the return (the rest is -w_e E)
-        "accuracy_term": float(
-            np.mean([reward(r.accuracy, r.time, 0 * r.effort, weights).sum() for r in records])
-        ),
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
     }
-    return {**out, "return": float(np.mean(out["returns"]))}
+    ret = float(np.mean(out["returns"]))
+    # the return less its effort term (-w_e E): the accuracy term's share
+    return {**out, "return": ret, "accuracy_term": ret + weights.w_e * out["effort"]}
 
 
 def _median(values) -> float:
@@ -125,8 +123,7 @@ def checks_only(folder: Path, task: TaskConfig, episodes: int = 10) -> None:
         if m is None:
             continue
         wt, we, s = float(m[1]), float(m[2]), int(m[3])
-        ck = Checkpoint.load(f)
-        recs = evaluate(ck.policy(), episodes, EVAL_SEED, task, f"policy:{f.stem}")
+        recs = evaluate(Checkpoint.load(f).policy(), episodes, EVAL_SEED, task, f"policy:{f.stem}")
         out[(wt, we, s)] = summarise(recs, RewardWeights(w_t=wt, w_e=we))
         print(row(wt, we, s, out[(wt, we, s)]), flush=True)
     print_preference(out)
