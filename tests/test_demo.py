@@ -1,6 +1,6 @@
 """`evorew demo` for real (the README's first command): the embedded 2 x 2 grid fine-tuned from
-the shipped baseline pour runs end to end, says which weights gave which skill, and (the aim)
-ends with three labels, a fast or a slow pour among them."""
+the shipped baseline pour runs end to end, says which weights gave which skill, and ends with
+three labels, a fast or a slow pour among them."""
 
 from __future__ import annotations
 
@@ -36,16 +36,11 @@ def test_the_demo_runs_end_to_end_and_names_the_weights_of_each_skill(demo):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue 17, open: on the new task the demo's 64k-step fine-tunes of the shipped "
-    "baseline (retrained on the default recipe, target at 1.34 s) stay base pours at 1.50-1.65 s "
-    "at w_t 1 and 100, and one (w_t 1, w_e 1) falls to a 0.66x underfill, 'no policy' "
-    "(measured): two labels, no fast or slow pour",
-)
 def test_the_demo_ends_with_three_labels_a_fast_or_slow_pour_among_them(demo):
     """The issue's bar for the demo: >= 3 labels, a fast or a slow pour among them (a failed
-    pour, 'no policy', counts as a label, as the paper counts it, but is not a pour)."""
+    pour, 'no policy', counts as a label, as the paper counts it, but is not a pour). Measured
+    (2026-12-18, BENCHMARKS.md "Session 18"): base, slow (w_t 100, w_e 0: 2.75 s against the
+    baseline's 1.76 s) and no policy."""
     _, out, _ = demo
     labels = set(pd.read_parquet(out / "candidates.parquet")["label"])
     assert len(labels) >= 3, f"the demo's weights gave fewer than three labels: {labels}"

@@ -190,7 +190,7 @@ def reference_data(records: list, policy: str | Path, task, seed: int) -> dict:
         "version": REFERENCE_VERSION,
         "policy": policy.name,
         "policy_sha256": _sha256(policy),
-        "time_to_target_s": float(np.median(times)),
+        "time_to_target_s": round(float(np.median(times)), 6),
         "times_to_target_s": [round(float(t), 4) for t in times],
         "episodes": len(rows),
         "achieved": len(times),

@@ -102,10 +102,10 @@ class PPOConfig:
     to this by ``anneal_end`` and stays there (the log-std stays learnt below it), so that the
     last rollouts act almost as the deterministic policy that is evaluated and shipped, while
     the learning rate is still large enough to adapt the pour to the smaller noise; None: no
-    cap (CleanRL). The pour recipe anneals to -4.5; stopped at -2.9 (std 0.055), with the
-    spatial term, 61 of 90 rubric episodes over three seeds met against 53, all three weights
-    met on one seed of three; a constant -2.9 from the start never found the fast pour
-    (BENCHMARKS.md, "Session 16")."""
+    cap (CleanRL). The pour recipe (``POUR_BASELINE``) anneals to -2.9 (std 0.055), with the
+    spatial term: over four seeds 82 of 120 rubric episodes met against 64 for the first
+    recipe's -4.5 without it; a constant -2.9 from the start never found the fast pour
+    (BENCHMARKS.md, "Session 16" and "Session 17")."""
     anneal_start: float = 0.0
     """Share of the run, in [0, 1), before the ``final_log_std`` ceiling starts to fall."""
     anneal_end: float = 1.0
@@ -143,7 +143,7 @@ class PPOConfig:
     "Session 14"); a loop of lower gain settles. At 1.0 on the default recipe (w_t 1, 10,
     100 s; seeds 0, 1, 2) 10 of 90 evaluation episodes failed *at rest*, against 21 without
     it, and 53 of 90 met the rubric, against 45; the fill still drifts late on some seeds.
-    Not yet the default: the shipped baseline was trained without it. 0: off (CleanRL)."""
+    ``POUR_BASELINE`` sets it to 1.0. 0: off (CleanRL)."""
     spatial_sigma: float = 0.05
     """Std of the perturbation ``e`` of ``spatial_coef``, in normalised observation units
     (the running-std scale the policy sees)."""
@@ -320,10 +320,16 @@ def _is_num(v: Any) -> bool:
 #: critic (``privileged_critic``: it sees the liquid left, the drawn liquid and the slosh, which
 #: the policy does not) meters the pour (session 7: spill at w_t = 1 s from 0.44 to 0.09); a
 #: small action noise (std 0.14) explores the pour for the first 60 % of the run and is then
-#: annealed to std 0.011 by 85 %, at a constant learning rate, so that the policy can relearn
+#: annealed to std 0.055 by 85 %, at a constant learning rate, so that the policy can relearn
 #: the pour it loses with its noise (the weir flow is convex in the tilt, so a noisy pour runs
 #: more than its mean; sessions 9-10: at the baseline w_t = 10 s seeds 0 and 1 meet the rubric
-#: in 10/10 episodes each, against 3/10 and 10/10 under a linear decay); the last policy is kept (a
+#: in 10/10 episodes each, against 3/10 and 10/10 under a linear decay); CAPS's spatial term
+#: (``spatial_coef`` 1.0) lowers the policy's gain on its own pose, which kept glasses moving
+#: after the pour. The anneal stops at -2.9 rather than the first recipe's -4.5 (std 0.011):
+#: over seeds 0-3 at w_t = 1, 10, 100 s, 82 of 120 rubric episodes and 8 of 12 policies at
+#: >= 8/10 against 64 and 3, w_t = 10 s met on 5 of 5 seeds against 1 of 4, and effort's
+#: lever (where the glass waits) is learnt only once the noise is small (BENCHMARKS.md,
+#: sessions 16-18); the last policy is kept (a
 #: return earned under more noise says little about the mean); no discount (gamma = 1): an
 #: episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the
 #: only time preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would
@@ -338,9 +344,10 @@ POUR_BASELINE = PPOConfig(
     lr_schedule="constant",
     privileged_critic=True,
     init_log_std=-2.0,
-    final_log_std=-4.5,
+    final_log_std=-2.9,
     anneal_start=0.6,
     anneal_end=0.85,
+    spatial_coef=1.0,
     keep="last",
     total_env_steps=1_600_000,
 )
