@@ -23,8 +23,12 @@ shrinks with sigma, its spread does not, so its direction should fade as the std
 Advantage normalisation and Adam then keep the step's size anyway. This benchmark measures how
 fast the direction fades on the pour.
 
+``--wait-from T`` also splits each gradient at T s into the pour and the wait after it
+(:func:`phase_gradients`): how large and how repeatable each part is, and how each moves where
+the glass waits, the lever of the effort term.
+
     python benchmarks/gradient_snr.py CKPT [CKPT ...] [--log-stds=-2,-3,-4.5] [--batches 4]
-        [--envs 32] [--seed 0]
+        [--envs 32] [--seed 0] [--wait-from 3.0]
 """
 
 from __future__ import annotations
@@ -46,7 +50,7 @@ from evorew.ppo.learner import MemberState, init_member, learning_batch, make_ac
 from evorew.ppo.train import exploration_init
 
 
-def gradients(
+def _batches(
     ck: Checkpoint,
     log_std: float,
     batches: int,
@@ -54,10 +58,10 @@ def gradients(
     seed: int,
     task: TaskConfig,
     threads: int = 1,
-) -> tuple[np.ndarray, np.ndarray]:
-    """[batches, G] gradients of the policy loss w.r.t. the actor's weights, one per independent
-    batch of ``envs`` full episodes at ``log_std``, and [batches] correlations between each
-    batch's normalised advantages and its noise's advantage-weighted projection."""
+):
+    """``batches`` independent batches of ``envs`` full episodes of the checkpoint's policy at
+    ``log_std``, as training collects them: (config, stacked member states, stacked rollouts,
+    reward weights)."""
     t = task.episode_steps
     config = dataclasses.replace(ck.config, envs_per_member=envs, rollout_steps=t)
     params = jax.tree.map(jnp.asarray, ck.params)
@@ -86,8 +90,22 @@ def gradients(
     norm = make_normalize(config)
     last = norm(states.obs_stats, obs.reshape(batches, envs, -1))
     last_c = norm(states.critic_stats, critic_obs(env, c)[0].reshape(batches, envs, c))
-    ros = batch.rollout(last, last_c)
-    weights = jnp.asarray(ck.weights)
+    return config, states, batch.rollout(last, last_c), jnp.asarray(ck.weights)
+
+
+def gradients(
+    ck: Checkpoint,
+    log_std: float,
+    batches: int,
+    envs: int,
+    seed: int,
+    task: TaskConfig,
+    threads: int = 1,
+) -> tuple[np.ndarray, np.ndarray]:
+    """[batches, G] gradients of the policy loss w.r.t. the actor's weights, one per independent
+    batch of ``envs`` full episodes at ``log_std``, and [batches] correlations between each
+    batch's normalised advantages and its noise's advantage-weighted projection."""
+    config, states, ros, weights = _batches(ck, log_std, batches, envs, seed, task, threads)
 
     def actor_grad(state: MemberState, ro):
         flat = learning_batch(config, state, ro, weights)[0]
@@ -102,6 +120,77 @@ def gradients(
 
     out = [actor_grad(_member(states, b), _member(ros, b)) for b in range(batches)]
     return np.stack([np.asarray(g) for g, _ in out]), np.array([float(r) for _, r in out])
+
+
+def phase_gradients(
+    ck: Checkpoint,
+    log_std: float,
+    batches: int,
+    envs: int,
+    seed: int,
+    task: TaskConfig,
+    wait_from: float,
+    threads: int = 1,
+) -> dict:
+    """The policy gradient split by where in the episode its samples lie: the pour (time <
+    ``wait_from`` s) and the wait after it (time >= ``wait_from``).
+
+    Both parts come from one batch's advantages, normalised over the whole batch as the loss
+    normalises them, so the two parts sum to the batch's policy-gradient term (at the
+    checkpoint the ratio is 1 and the clip does not bind). Returns, per batch: ``pour`` and
+    ``wait`` [batches, G] (the actor's weights), ``adv_pour`` and ``adv_wait`` [batches] (mean
+    |normalised advantage| of the phase's samples), and ``park_wait`` and ``park_pour``
+    [batches]: how a plain gradient step down each part moves the policy's mean x command over
+    the wait's samples (action units per unit of step size): what the wait's own samples ask of
+    where the glass waits, against what the pour's samples do to it through the shared network
+    (< 0 is back, toward the box's cheap end, where holding the glass costs least:
+    ``benchmarks/reward_optimum.py``)."""
+    config, states, ros, weights = _batches(ck, log_std, batches, envs, seed, task, threads)
+    parts = [
+        _phase_parts(config, _member(states, i), _member(ros, i), weights, envs, task, wait_from)
+        for i in range(batches)
+    ]
+    return {k: np.array([p[k] for p in parts]) for k in parts[0]}
+
+
+def _phase_parts(config, state, ro, weights, envs: int, task: TaskConfig, wait_from: float):
+    """One batch's part of :func:`phase_gradients`."""
+    flat = learning_batch(config, state, ro, weights)[0]
+    adv = (flat.adv - flat.adv.mean()) / (flat.adv.std() + 1e-8)
+    t = (jnp.arange(flat.adv.shape[0]) // envs) / task.control_hz  # [T * E], time-major
+    wait = (t >= wait_from).astype(jnp.float32)
+    log_std = state.params["actor"]["log_std"]
+    mlp = state.params["actor"]["mlp"]
+
+    def mean_of(m):
+        return networks.actor(
+            {"actor": {"mlp": m, "log_std": log_std}}, flat.obs, config.activation
+        )[0]
+
+    def surrogate(m, mask):
+        logp = networks.log_prob(flat.actions, mean_of(m), log_std)
+        return -jnp.mean(mask * adv * jnp.exp(logp - flat.logp))
+
+    g_pour = jax.grad(surrogate)(mlp, 1.0 - wait)
+    g_wait = jax.grad(surrogate)(mlp, wait)
+
+    def parked_x(m):
+        return jnp.sum(wait * mean_of(m)[:, 0]) / jnp.sum(wait)
+
+    def moves(g):  # d(parked x) along -g: its change per unit of plain gradient step
+        return float(jax.jvp(parked_x, (mlp,), (jax.tree.map(lambda x: -x, g),))[1])
+
+    def vec(g):
+        return np.concatenate([np.ravel(x) for x in jax.tree.leaves(g)])
+
+    return {
+        "pour": vec(g_pour),
+        "wait": vec(g_wait),
+        "adv_pour": float(jnp.sum((1 - wait) * jnp.abs(adv)) / jnp.sum(1 - wait)),
+        "adv_wait": float(jnp.sum(wait * jnp.abs(adv)) / jnp.sum(wait)),
+        "park_wait": moves(g_wait),
+        "park_pour": moves(g_pour),
+    }
 
 
 def _member(stacked, b: int):
@@ -127,6 +216,12 @@ def main() -> None:
     ap.add_argument("--envs", type=int, default=32)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
+    ap.add_argument(
+        "--wait-from",
+        type=float,
+        default=None,
+        help="also split each gradient at this time (s) into the pour and the wait after it",
+    )
     args = ap.parse_args()
     task = TaskConfig()
     print(
@@ -141,6 +236,36 @@ def main() -> None:
             a = agreement(g)
             print(
                 f"{path} | {ls:7.2f} | {a['cos']:5.3f} | {a['snr']:6.3f} | {corr.mean():.3f}",
+                flush=True,
+            )
+    if args.wait_from is not None:
+        print_phases(args, task)
+
+
+def print_phases(args, task: TaskConfig) -> None:
+    """The table of :func:`phase_gradients` per checkpoint and std."""
+    print(
+        f"\nthe gradient split at {args.wait_from:g} s into the pour and the wait: |g| (the "
+        "phase's part, summed over the batch as the loss sums it), cos between two batches' "
+        "parts, mean |advantage| (normalised over the batch), and d x: how a unit gradient step "
+        "down each part moves the mean x command of the wait (< 0: back, cheaper to hold)"
+    )
+    print(
+        "checkpoint | log-std | |g| pour | |g| wait | cos pour | cos wait | |adv| pour | "
+        "|adv| wait | d x by wait | d x by pour"
+    )
+    for path in args.checkpoints:
+        ck = Checkpoint.load(path)
+        for ls in (float(x) for x in args.log_stds.split(",")):
+            r = phase_gradients(
+                ck, ls, args.batches, args.envs, args.seed, task, args.wait_from, args.threads
+            )
+            gp, gw = (np.linalg.norm(r[k], axis=1).mean() for k in ("pour", "wait"))
+            cp, cw = (agreement(r[k])["cos"] for k in ("pour", "wait"))
+            print(
+                f"{path} | {ls:7.2f} | {gp:8.4f} | {gw:8.4f} | {cp:8.3f} | {cw:8.3f} | "
+                f"{r['adv_pour'].mean():10.3f} | {r['adv_wait'].mean():10.3f} | "
+                f"{r['park_wait'].mean():+11.5f} | {r['park_pour'].mean():+11.5f}",
                 flush=True,
             )
 

@@ -44,3 +44,26 @@ def test_each_batch_gives_its_own_gradient_of_the_actor():
     np.testing.assert_allclose(again, g, rtol=1e-5, atol=1e-7)  # seeded: repeatable
     other, _ = bench.gradients(ck, -4.0, batches=2, envs=4, seed=0, task=task)
     assert not np.allclose(other, g)
+
+
+@pytest.mark.slow
+def test_the_pour_and_the_wait_parts_sum_to_the_batchs_policy_gradient():
+    """Split at any time, the two parts add up to the gradient the loss gives (its actor part:
+    no entropy term, no smoothness term without their samples); split at 0 the wait is all of
+    it. The step down each part moves the wait's x command by a finite amount, and the
+    sample-weighted mean |advantage| of the two phases is that of the whole batch."""
+    ck = Checkpoint.load(BASELINE)
+    task = TaskConfig(episode_seconds=2.0)
+    bench = _bench()
+    full, _ = bench.gradients(ck, -2.0, batches=2, envs=4, seed=0, task=task)
+    split = bench.phase_gradients(ck, -2.0, batches=2, envs=4, seed=0, task=task, wait_from=1.0)
+    np.testing.assert_allclose(split["pour"] + split["wait"], full, rtol=1e-4, atol=1e-6)
+    assert np.linalg.norm(split["pour"]) > 0 and np.linalg.norm(split["wait"]) > 0
+    at0 = bench.phase_gradients(ck, -2.0, batches=2, envs=4, seed=0, task=task, wait_from=0.0)
+    np.testing.assert_allclose(at0["wait"], full, rtol=1e-4, atol=1e-6)
+    assert np.all(at0["pour"] == 0)
+    assert np.isfinite(split["park_wait"]).all() and np.isfinite(split["park_pour"]).all()
+    steps = task.episode_steps
+    share = int(round(1.0 * task.control_hz)) / steps  # the pour's share of the samples
+    whole = share * split["adv_pour"] + (1 - share) * split["adv_wait"]
+    assert np.all(whole > 0) and np.all(whole <= 1.0 + 1e-6)  # E|z| <= sqrt(E z^2) = 1
