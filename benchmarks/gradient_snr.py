@@ -25,7 +25,8 @@ fast the direction fades on the pour.
 
 ``--wait-from T`` also splits each gradient at T s into the pour and the wait after it
 (:func:`phase_gradients`): how large and how repeatable each part is, and how each moves where
-the glass waits, the lever of the effort term.
+the glass waits, the lever of the effort term; then the effort term's own share of that push,
+the same batches scored with and without it (:func:`effort_push`).
 
     python benchmarks/gradient_snr.py CKPT [CKPT ...] [--log-stds=-2,-3,-4.5] [--batches 4]
         [--envs 32] [--seed 0] [--wait-from 3.0]
@@ -153,6 +154,33 @@ def phase_gradients(
     return {k: np.array([p[k] for p in parts]) for k in parts[0]}
 
 
+def effort_push(
+    ck: Checkpoint,
+    log_std: float,
+    batches: int,
+    envs: int,
+    seed: int,
+    task: TaskConfig,
+    wait_from: float,
+    threads: int = 1,
+) -> dict:
+    """The effort term's own push on where the glass waits: ``park_wait`` of
+    :func:`phase_gradients` for the same checkpoint and the same batches (the same seeds, so
+    identical rollouts), scored under the checkpoint's weights (``with``) and with w_e = 0
+    (``without``); ``push`` = with - without [batches], the effort term's share, paired."""
+    out = {}
+    for key, w_e in (("with", None), ("without", 0.0)):
+        w = np.array(ck.weights, np.float32)
+        if w_e is not None:
+            w[2] = w_e
+        one = dataclasses.replace(ck, weights=w)
+        out[key] = phase_gradients(one, log_std, batches, envs, seed, task, wait_from, threads)[
+            "park_wait"
+        ]
+    out["push"] = out["with"] - out["without"]
+    return out
+
+
 def _phase_parts(config, state, ro, weights, envs: int, task: TaskConfig, wait_from: float):
     """One batch's part of :func:`phase_gradients`."""
     flat = learning_batch(config, state, ro, weights)[0]
@@ -266,6 +294,24 @@ def print_phases(args, task: TaskConfig) -> None:
                 f"{path} | {ls:7.2f} | {gp:8.4f} | {gw:8.4f} | {cp:8.3f} | {cw:8.3f} | "
                 f"{r['adv_pour'].mean():10.3f} | {r['adv_wait'].mean():10.3f} | "
                 f"{r['park_wait'].mean():+11.5f} | {r['park_pour'].mean():+11.5f}",
+                flush=True,
+            )
+    print(
+        "\nthe effort term's own push on the wait's x (the same batches scored under the "
+        "checkpoint's w_e and under w_e = 0; paired), against the spread of one batch's "
+        "other pushes"
+    )
+    print("checkpoint | log-std |  w_e | push mean +- se | other pushes: mean, sd")
+    for path in args.checkpoints:
+        ck = Checkpoint.load(path)
+        for ls in (float(x) for x in args.log_stds.split(",")):
+            r = effort_push(
+                ck, ls, args.batches, args.envs, args.seed, task, args.wait_from, args.threads
+            )
+            se = r["push"].std(ddof=1) / np.sqrt(len(r["push"]))
+            print(
+                f"{path} | {ls:7.2f} | {ck.weights[2]:4.2f} | {r['push'].mean():+.4f} +- "
+                f"{se:.4f} | {r['without'].mean():+.3f}, {r['without'].std(ddof=1):.3f}",
                 flush=True,
             )
 

@@ -67,3 +67,29 @@ def test_the_pour_and_the_wait_parts_sum_to_the_batchs_policy_gradient():
     share = int(round(1.0 * task.control_hz)) / steps  # the pour's share of the samples
     whole = share * split["adv_pour"] + (1 - share) * split["adv_wait"]
     assert np.all(whole > 0) and np.all(whole <= 1.0 + 1e-6)  # E|z| <= sqrt(E z^2) = 1
+
+
+@pytest.mark.slow
+def test_the_effort_push_is_the_paired_difference_and_vanishes_without_an_effort_weight():
+    """Scored on the same batches, the push is with - without; a checkpoint whose own w_e is 0
+    has no effort term to push with, so its push is exactly 0."""
+    import dataclasses
+
+    ck = Checkpoint.load(BASELINE)
+    task = TaskConfig(episode_seconds=2.0)
+    bench = _bench()
+    r = bench.effort_push(ck, -2.0, batches=2, envs=4, seed=0, task=task, wait_from=1.0)
+    np.testing.assert_allclose(r["push"], r["with"] - r["without"])
+    assert ck.weights[2] > 0 and not np.allclose(r["with"], r["without"])
+    zero = np.array(ck.weights, np.float32)
+    zero[2] = 0.0
+    z = bench.effort_push(
+        dataclasses.replace(ck, weights=zero),
+        -2.0,
+        batches=2,
+        envs=4,
+        seed=0,
+        task=task,
+        wait_from=1.0,
+    )
+    np.testing.assert_array_equal(z["push"], 0.0)
