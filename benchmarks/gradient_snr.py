@@ -168,15 +168,19 @@ def effort_push(
     :func:`phase_gradients` for the same checkpoint and the same batches (the same seeds, so
     identical rollouts), scored under the checkpoint's weights (``with``) and with w_e = 0
     (``without``); ``push`` = with - without [batches], the effort term's share, paired."""
-    out = {}
-    for key, w_e in (("with", None), ("without", 0.0)):
-        w = np.array(ck.weights, np.float32)
-        if w_e is not None:
-            w[2] = w_e
-        one = dataclasses.replace(ck, weights=w)
-        out[key] = phase_gradients(one, log_std, batches, envs, seed, task, wait_from, threads)[
-            "park_wait"
-        ]
+    config, states, ros, weights = _batches(ck, log_std, batches, envs, seed, task, threads)
+    without = weights.at[2].set(0.0)  # the same rollouts, collected once, scored twice
+    out = {
+        key: np.array(
+            [
+                _phase_parts(config, _member(states, i), _member(ros, i), w, envs, task, wait_from)[
+                    "park_wait"
+                ]
+                for i in range(batches)
+            ]
+        )
+        for key, w in (("with", weights), ("without", without))
+    }
     out["push"] = out["with"] - out["without"]
     return out
 
