@@ -14,20 +14,21 @@ the checks of the task "Make the weights matter":
   see ``evorew.search.config.SearchConfig.t_scale`` for why the grid now spans 1-100 s);
 * w_e = 0 against w_e = 1: effort differs >= 2x, or the motion differs (the parked glass).
 
-``--save-dir DIR`` writes each policy's checkpoint and the training curves (``metrics.csv``,
-one row per member and update, ``evorew.ppo.train.TrainResult``) there. ``--init-from``
-fine-tunes every member from a checkpoint (e.g. the shipped baseline) instead of training from
-scratch, at ``--steps`` env steps each. ``--check DIR`` trains nothing: it
-evaluates the checkpoints a ``--save-dir DIR`` run wrote (``wt{w_t}-we{w_e}-s{seed}.npz``) on
-the task of the ``--task`` options (``--episodes`` of them, 10 by default). Each policy's row
-also gives its mean return under its own weights, the mean share spilled and the rubric's
-checks that failed (in how many episodes). Last, for every weight pair where some seeds meet
-the rubric and some do not, whether the reward ranks the failing policy below the passing one
-(a learning failure) or not (it ranks it above, or cannot tell them apart), paired over the
-same episodes (:func:`print_preference`).
+``--save-dir DIR`` writes each policy's checkpoint and the training curves (``metrics.csv``, one
+row per member and update, ``evorew.ppo.train.TrainResult``) there. ``--init-from`` fine-tunes
+every member from a checkpoint (e.g. the shipped baseline) instead of training from scratch, at
+``--steps`` env steps each; ``--init-dir DIR`` fine-tunes each member from its own policy in a
+``--save-dir DIR`` (trains a finished run on, e.g. under another noise schedule). ``--check
+DIR`` trains nothing: it evaluates the checkpoints a ``--save-dir DIR`` run wrote
+(``wt{w_t}-we{w_e}-s{seed}.npz``) on the task of the ``--task`` options (``--episodes`` of them,
+10 by default). Each policy's row also gives its mean return under its own weights, the mean
+share spilled and the rubric's checks that failed (in how many episodes). Last, for every weight
+pair where some seeds meet the rubric and some do not, whether the reward ranks the failing
+policy below the passing one (a learning failure) or not (it ranks it above, or cannot tell them
+apart), paired over the same episodes (:func:`print_preference`).
 
     python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
-        [--init-from assets/baseline_pour.npz] [--set KEY=VALUE] [--task KEY=VALUE]
+        [--init-from assets/baseline_pour.npz | --init-dir DIR] [--set KEY=VALUE] [--task KEY=VALUE]
         [--save-dir DIR [--snapshot-every N]]
     python benchmarks/time_preference.py --check DIR [--episodes 10] [--task KEY=VALUE]
 """
@@ -86,6 +87,11 @@ def summarise(records, weights: RewardWeights) -> dict:
     ret = float(np.mean(out["returns"]))
     # the return less its effort term (-w_e E): the accuracy term's share
     return {**out, "return": ret, "accuracy_term": ret + weights.w_e * out["effort"]}
+
+
+def policy_path(folder: Path, wt: float, we: float, seed: int) -> Path:
+    """Where a ``--save-dir`` run keeps the policy of member (w_t, w_e, seed)."""
+    return folder / f"wt{wt}-we{we}-s{seed}.npz"
 
 
 def _median(values) -> float:
@@ -173,6 +179,12 @@ def main() -> None:
     ap.add_argument("--seeds", default="0,1")
     ap.add_argument("--steps", type=int, default=POUR_BASELINE.total_env_steps)
     ap.add_argument("--init-from", default=None, help="fine-tune every member from this policy")
+    ap.add_argument(
+        "--init-dir",
+        default=None,
+        metavar="DIR",
+        help="fine-tune each member from its own policy in a --save-dir DIR (train on)",
+    )
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--task", action="append", default=[], metavar="KEY=VALUE")
     ap.add_argument("--threads", type=int, default=1, help="physics threads (0: every CPU)")
@@ -200,9 +212,20 @@ def main() -> None:
     members = [(wt, we, s) for wt, we in pairs for s in seeds]
     weights = np.array([RewardWeights(base.w_a, wt, we).as_array() for wt, we, _ in members])
     init = None
+    if args.init_from and args.init_dir:
+        raise SystemExit("give --init-from (one policy for all) or --init-dir (one each), not both")
     if args.init_from:
         ck = Checkpoint.load(Path(args.init_from))
         init = [ck] * len(members)
+    if args.init_dir:
+        paths = [policy_path(Path(args.init_dir), *m) for m in members]
+        missing = [str(f) for f in paths if not f.is_file()]
+        if missing:
+            raise SystemExit(
+                f"--init-dir has no policy for {', '.join(missing)}: give the --save-dir of a run "
+                "that trained the same --w-t, --w-e and --seeds"
+            )
+        init = [Checkpoint.load(f) for f in paths]
     if args.check:
         checks_only(Path(args.check), task, args.episodes)
         return
@@ -239,7 +262,7 @@ def main() -> None:
     if args.save_dir:
         Path(args.save_dir).mkdir(parents=True, exist_ok=True)
         for (wt, we, s), ck in zip(members, res.checkpoints):
-            ck.save(Path(args.save_dir) / f"wt{wt}-we{we}-s{s}.npz")
+            ck.save(policy_path(Path(args.save_dir), wt, we, s))
         res.metrics.to_csv(Path(args.save_dir) / "metrics.csv", index=False)
     for (wt, we, s), ck in zip(members, res.checkpoints):
         recs = evaluate(ck.policy(), 10, EVAL_SEED, task, f"policy:wt{wt}-we{we}-s{s}")

@@ -1,4 +1,5 @@
-"""``benchmarks/time_preference.py``: its snapshots of the training path."""
+"""``benchmarks/time_preference.py``: its snapshots of the training path, and fine-tuning a
+finished run's policies on."""
 
 from __future__ import annotations
 
@@ -13,13 +14,49 @@ from tests.scripts import load_script
 
 
 def _run(monkeypatch, *args):
-    monkeypatch.setattr(sys, "argv", ["time_preference.py", *args])
+    monkeypatch.setattr(sys, "argv", ["time_preference.py", *map(str, args)])
     load_script("benchmarks/time_preference.py").main()
 
 
 def test_snapshots_need_a_save_dir(monkeypatch):
     with pytest.raises(SystemExit, match="--snapshot-every needs --save-dir"):
         _run(monkeypatch, "--w-t", "10", "--w-e", "", "--seeds", "0", "--snapshot-every", "1")
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_init_dir_fine_tunes_each_member_from_its_own_policy(monkeypatch, tmp_path):
+    import evorew.ppo.train
+
+    names = ["wt10.0-we0.0-s0.npz", "wt10.0-we0.0-s1.npz", "wt10.0-we1.0-s0.npz"]
+    names.append("wt10.0-we1.0-s1.npz")
+    for name in names:
+        (tmp_path / name).write_bytes(b"")
+    monkeypatch.setattr(Checkpoint, "load", staticmethod(lambda path: path.name))
+    seen = {}
+
+    def train(make_env, weights, seeds, cfg, init=None, **kw):
+        seen.update(weights=weights[:, 2].tolist(), seeds=seeds, init=init)
+        raise _Stop
+
+    monkeypatch.setattr(evorew.ppo.train, "train_population", train)
+    with pytest.raises(_Stop):
+        _run(monkeypatch, "--w-t", "", "--w-e", "0,1", "--seeds", "0,1", "--init-dir", tmp_path)
+    assert seen["weights"] == [0.0, 0.0, 1.0, 1.0] and seen["seeds"] == [0, 1, 0, 1]
+    assert seen["init"] == names
+
+
+def test_init_dir_names_the_policy_it_lacks(monkeypatch, tmp_path):
+    (tmp_path / "wt10.0-we0.0-s0.npz").write_bytes(b"")
+    with pytest.raises(SystemExit, match=r"no policy for .*wt10\.0-we1\.0-s0\.npz"):
+        _run(monkeypatch, "--w-t", "", "--w-e", "0,1", "--seeds", "0", "--init-dir", str(tmp_path))
+
+
+def test_init_from_and_init_dir_exclude_each_other(monkeypatch, tmp_path):
+    with pytest.raises(SystemExit, match="not both"):
+        _run(monkeypatch, "--init-from", "a.npz", "--init-dir", str(tmp_path))
 
 
 @pytest.mark.slow
