@@ -83,6 +83,8 @@ def summarise(records, weights: RewardWeights) -> dict:
         "returns": [float(reward(r.accuracy, r.time, r.effort, weights).sum()) for r in records],
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
+        "park_xs": ee[:, 0].tolist(),
+        "efforts": [float(r.effort.sum()) for r in records],
     }
     ret = float(np.mean(out["returns"]))
     # the return less its effort term (-w_e E): the accuracy term's share
@@ -133,6 +135,7 @@ def checks_only(folder: Path, task: TaskConfig, episodes: int = 10) -> None:
         out[(wt, we, s)] = summarise(recs, RewardWeights(w_t=wt, w_e=we))
         print(row(wt, we, s, out[(wt, we, s)]), flush=True)
     print_preference(out)
+    print_bars(out)
 
 
 def print_preference(out: dict) -> None:
@@ -269,29 +272,55 @@ def main() -> None:
         r = out[(wt, we, s)] = summarise(recs, RewardWeights(base.w_a, wt, we))
         print(row(wt, we, s, r))
     print_preference(out)
-    w_ts = sorted({wt for wt, _ in pairs if _ == base.w_e})
+    print_bars(out)
+
+
+def print_bars(out: dict) -> None:
+    """Item 3's checks over the policies of ``out`` ((w_t, w_e, seed) -> :func:`summarise`):
+    the stream ratio and the time-to-target order over the w_t at the baseline w_e, the
+    rubric, and per seed w_e's smallest against its largest at the baseline w_t: effort, and
+    the parked glass's reach paired over the same evaluation episodes (mean difference +- its
+    standard error), which says whether the motion differs measurably."""
+    base = RewardWeights()
+    seeds = sorted({s for _, _, s in out})
+    w_ts = sorted({wt for wt, we, _ in out if we == base.w_e})
     if len(w_ts) >= 2:
         lo, hi = w_ts[0], w_ts[-1]
-        stream = {w: np.nanmedian([out[(w, base.w_e, s)]["stream"] for s in seeds]) for w in w_ts}
-        ratio = stream[hi] / stream[lo]
-        print(f"\nmedian stream, w_t = {hi} over w_t = {lo}: {ratio:.2f} x (>= 1.5)")
+        stream = {
+            w: np.nanmedian(
+                [out[(w, base.w_e, s)]["stream"] for s in seeds if (w, base.w_e, s) in out]
+            )
+            for w in w_ts
+        }
+        print(
+            f"\nmedian stream, w_t = {hi} over w_t = {lo}: {stream[hi] / stream[lo]:.2f} x (>= 1.5)"
+        )
         for s in seeds:
+            if not all((w, base.w_e, s) in out for w in w_ts):
+                continue
             ttt = [out[(w, base.w_e, s)]["ttt"] for w in w_ts]
             print(
                 f"seed {s}: time to target by w_t {w_ts}: {np.round(ttt, 2)} "
                 f"ordered: {bool(np.all(np.diff(ttt) > 0))}"
             )
-    print(f"rubric >= 8/10: {all(r['achieved'] >= 8 for r in out.values())}")
-    w_es = sorted({we for wt, we in pairs if wt == base.w_t})
-    if len(w_es) >= 2:
-        e0, e1 = w_es[0], w_es[-1]
-        for s in seeds:
-            a, b = out[(base.w_t, e0, s)], out[(base.w_t, e1, s)]
-            print(
-                f"seed {s}: effort w_e={e0}: {a['effort']:.2f}, w_e={e1}: {b['effort']:.2f} "
-                f"({a['effort'] / max(b['effort'], 1e-9):.2f} x); parked glass moved "
-                f"{np.hypot(a['park_x'] - b['park_x'], a['park_z'] - b['park_z']) * 100:.1f} cm"
-            )
+    print(f"rubric >= 8/10: {all(r['achieved'] >= 0.8 * r['episodes'] for r in out.values())}")
+    w_es = sorted({we for wt, we, _ in out if wt == base.w_t})
+    if len(w_es) < 2:
+        return
+    e0, e1 = w_es[0], w_es[-1]
+    for s in seeds:
+        if (base.w_t, e0, s) not in out or (base.w_t, e1, s) not in out:
+            continue
+        a, b = out[(base.w_t, e0, s)], out[(base.w_t, e1, s)]
+        dx = np.subtract(b["park_xs"], a["park_xs"]) * 100
+        se = dx.std(ddof=1) / np.sqrt(len(dx)) if len(dx) > 1 else float("nan")
+        print(
+            f"seed {s}: effort w_e={e0}: {a['effort']:.2f}, w_e={e1}: {b['effort']:.2f} "
+            f"({a['effort'] / max(b['effort'], 1e-9):.2f} x); parked glass moved "
+            f"{np.hypot(a['park_x'] - b['park_x'], a['park_z'] - b['park_z']) * 100:.1f} cm; "
+            f"reach w_e={e1} less w_e={e0} {dx.mean():+.2f} +- {se:.2f} cm over {len(dx)} "
+            "paired episodes"
+        )
 
 
 if __name__ == "__main__":

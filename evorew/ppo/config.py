@@ -315,25 +315,32 @@ def _is_num(v: Any) -> bool:
 
 
 #: The hyper-parameters that learn the baseline pour from scratch, from upright
-#: (benchmarks/baseline_pour.py, BENCHMARKS.md): a large batch (32 envs x 128 steps per update)
-#: and a small learning rate keep advantage noise from drowning the pour signal; an asymmetric
-#: critic (``privileged_critic``: it sees the liquid left, the drawn liquid and the slosh, which
-#: the policy does not) meters the pour (session 7: spill at w_t = 1 s from 0.44 to 0.09); a
-#: small action noise (std 0.14) explores the pour for the first 60 % of the run and is then
-#: annealed to std 0.055 by 85 %, at a constant learning rate, so that the policy can relearn
-#: the pour it loses with its noise (the weir flow is convex in the tilt, so a noisy pour runs
-#: more than its mean; sessions 9-10: at the baseline w_t = 10 s seeds 0 and 1 meet the rubric
-#: in 10/10 episodes each, against 3/10 and 10/10 under a linear decay); CAPS's spatial term
-#: (``spatial_coef`` 1.0) lowers the policy's gain on its own pose, which kept glasses moving
-#: after the pour. The anneal stops at -2.9 rather than the first recipe's -4.5 (std 0.011):
-#: over seeds 0-3 at w_t = 1, 10, 100 s, 82 of 120 rubric episodes and 8 of 12 policies at
-#: >= 8/10 against 64 and 3, w_t = 10 s met on 5 of 5 seeds against 1 of 4, and effort's
-#: lever (where the glass waits) is learnt only once the noise is small (BENCHMARKS.md,
-#: sessions 16-18); the last policy is kept (a
-#: return earned under more noise says little about the mean); no discount (gamma = 1): an
-#: episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the
-#: only time preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would
-#: add a 4 s discount horizon of its own). 1.6M steps are 6,400 episodes of 10 s.
+#: (benchmarks/baseline_pour.py, BENCHMARKS.md): a large batch (32 envs x 128 steps per update) and
+#: a small learning rate keep advantage noise from drowning the pour signal; an asymmetric critic
+#: (``privileged_critic``: it sees the liquid left, the drawn liquid and the slosh, which the
+#: policy does not) meters the pour (session 7: spill at w_t = 1 s from 0.44 to 0.09); a small
+#: action noise (std 0.14) explores the pour for the first 960k steps (30 %) and is then annealed
+#: to std 0.055 by 1.36M (42.5 %), at a constant learning rate, so that the policy can relearn the
+#: pour it loses with its noise (the weir flow is convex in the tilt, so a noisy pour runs more
+#: than its mean; sessions 9-10: at the baseline w_t = 10 s seeds 0 and 1 meet the rubric in 10/10
+#: episodes each, against 3/10 and 10/10 under a linear decay); CAPS's spatial term
+#: (``spatial_coef`` 1.0) lowers the policy's gain on its own pose, which kept glasses moving after
+#: the pour. The anneal stops at -2.9 rather than the first recipe's -4.5 (std 0.011): over seeds
+#: 0-3 at w_t = 1, 10, 100 s, 82 of 120 rubric episodes and 8 of 12 policies at >= 8/10 against 64
+#: and 3, w_t = 10 s met on 5 of 5 seeds against 1 of 4, and effort's lever (where the glass waits)
+#: is learnt only once the noise is small (BENCHMARKS.md, sessions 16-18); the last policy is kept
+#: (a return earned under more noise says little about the mean); no discount (gamma = 1): an
+#: episode is a fixed 10 s with the time observed, so the reward's own exp(-t / w_t) is the only
+#: time preference, set by the weight the paper mutates (gamma = 0.99 per 40 ms step would add a 4
+#: s discount horizon of its own). The advantages are Monte-Carlo (GAE lambda = 1, Schulman et al.
+#: 2016: lambda trades the critic's bias for variance): at 0.95 the critic's bootstrapped errors in
+#: the wait after the pour pushed where the glass waits more than the effort term did
+#: (benchmarks/gradient_snr.py, session 18), and the low noise is held for the second half of the
+#: run (1.84M steps), where the pour's last few grams and the wait are refined: over seeds 0-2 at
+#: w_t 1, 10, 100 s and w_e 0, 1 (the 1.6M-step lambda-1 policies trained on for 1.6M steps at the
+#: low noise, the schedule this one runs in one go), 107 of 110 rubric episodes and 11 of 11
+#: policies at >= 8/10, against 61 and 4 for lambda 0.95 at 1.6M steps (BENCHMARKS.md, session 19).
+#: 3.2M steps are 12,800 episodes of 10 s.
 POUR_BASELINE = PPOConfig(
     envs_per_member=32,
     rollout_steps=128,
@@ -343,11 +350,12 @@ POUR_BASELINE = PPOConfig(
     lr=1e-4,
     lr_schedule="constant",
     privileged_critic=True,
+    gae_lambda=1.0,
     init_log_std=-2.0,
     final_log_std=-2.9,
-    anneal_start=0.6,
-    anneal_end=0.85,
+    anneal_start=0.3,
+    anneal_end=0.425,
     spatial_coef=1.0,
     keep="last",
-    total_env_steps=1_600_000,
+    total_env_steps=3_200_000,
 )

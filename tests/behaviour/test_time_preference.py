@@ -126,3 +126,38 @@ def test_a_failing_policy_is_judged_against_the_passing_ones_return(capsys):
     assert "(seed 1) 1.80; paired difference +0.20 +- 0.00 (accuracy term -0.10," in lines[0]
     assert "effort term +0.30)" in lines[0]
     assert lines[2].startswith("w_t 100, w_e 0.5: failing seed 2")
+
+
+def test_the_bars_pair_the_parked_glass_over_the_same_episodes(capsys):
+    tp = load_script("benchmarks/time_preference.py")
+
+    def policy(ttt, stream, park_xs, effort=3.0, achieved=10):
+        return {
+            "achieved": achieved,
+            "episodes": 10,
+            "ttt": ttt,
+            "stream": stream,
+            "effort": effort,
+            "park_x": float(np.mean(park_xs)),
+            "park_z": 0.0,
+            "park_xs": park_xs,
+        }
+
+    home = [0.01, -0.01, 0.02, 0.00]
+    out = {
+        (1.0, 0.5, 0): policy(1.2, 0.6, home),
+        (10.0, 0.5, 0): policy(1.3, 0.7, home),
+        (100.0, 0.5, 0): policy(2.9, 2.2, home, achieved=7),
+        (10.0, 0.0, 0): policy(1.4, 0.8, home, effort=3.3),
+        (10.0, 1.0, 0): policy(1.4, 0.8, [x - 0.04 for x in home], effort=2.2),
+        (10.0, 0.0, 1): policy(1.4, 0.8, home),  # seed 1 has no w_e = 1: no pair
+    }
+    tp.print_bars(out)
+    text = capsys.readouterr().out
+    assert "w_t = 100.0 over w_t = 1.0: 3.67 x" in text
+    assert "seed 0: time to target by w_t [1.0, 10.0, 100.0]: [1.2 1.3 2.9] ordered: True" in text
+    assert "rubric >= 8/10: False" in text
+    assert (
+        "(1.50 x)" in text and "reach w_e=1.0 less w_e=0.0 -4.00 +- 0.00 cm over 4 paired" in text
+    )
+    assert "seed 1: effort" not in text and "seed 1: time" not in text
