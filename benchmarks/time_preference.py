@@ -84,7 +84,6 @@ def summarise(records, weights: RewardWeights) -> dict:
         "park_x": float(ee[:, 0].mean()),
         "park_z": float(ee[:, 2].mean()),
         "park_xs": ee[:, 0].tolist(),
-        "efforts": [float(r.effort.sum()) for r in records],
     }
     ret = float(np.mean(out["returns"]))
     # the return less its effort term (-w_e E): the accuracy term's share
@@ -214,6 +213,9 @@ def main() -> None:
     pairs = list(dict.fromkeys(pairs))
     members = [(wt, we, s) for wt, we in pairs for s in seeds]
     weights = np.array([RewardWeights(base.w_a, wt, we).as_array() for wt, we, _ in members])
+    if args.check:
+        checks_only(Path(args.check), task, args.episodes)
+        return
     init = None
     if args.init_from and args.init_dir:
         raise SystemExit("give --init-from (one policy for all) or --init-dir (one each), not both")
@@ -229,9 +231,6 @@ def main() -> None:
                 "that trained the same --w-t, --w-e and --seeds"
             )
         init = [Checkpoint.load(f) for f in paths]
-    if args.check:
-        checks_only(Path(args.check), task, args.episodes)
-        return
     if args.snapshot_every and not args.save_dir:
         raise SystemExit("--snapshot-every needs --save-dir: the snapshots go to DIR/path")
     snapshot = None
