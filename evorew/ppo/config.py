@@ -339,9 +339,10 @@ def _is_num(v: Any) -> bool:
 #: run (1.84M steps), where the pour's last few grams and the wait are refined: over seeds 0-2 at
 #: w_t 1, 10, 100 s and w_e 0, 1 (the 1.6M-step lambda-1 policies trained on for 1.6M steps at the
 #: low noise, the schedule this one runs in one go), 107 of 110 rubric episodes and 11 of 11
-#: policies at >= 8/10, against 61 and 4 for lambda 0.95 at 1.6M steps; from scratch on seed 0, w_t
-#: = 1 and 10 s met 10 of 10 and w_t = 100 s 5 of 10 (BENCHMARKS.md, session 19). 3.2M steps are
-#: 12,800 episodes of 10 s.
+#: policies at >= 8/10, against 61 and 4 for lambda 0.95 at 1.6M steps (BENCHMARKS.md, session
+#: 19). From scratch on seeds 0 and 1, w_t = 1 and 10 s and w_e = 0 and 1 met 10 of 10 and w_t =
+#: 100 s 5 and 6 of 10: its slow pour's mean action pours less than the noisy policy trained
+#: (BENCHMARKS.md, session 20). 3.2M steps are 12,800 episodes of 10 s.
 POUR_BASELINE = PPOConfig(
     envs_per_member=32,
     rollout_steps=128,
