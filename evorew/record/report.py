@@ -236,6 +236,7 @@ def write_report(
     tiles, effort = gallery(run, out / "figures", storyboard)
     md = _overview(run)
     md += _labels_section(run)
+    md += _noise_section(run.candidates)
     md += _paper_sections(run.candidates, effort)
     md += _timing_section(run)
     md += _figures_section(run, out / "figures", storyboard, max_skills, library)
@@ -284,6 +285,59 @@ def _labels_section(run: RunData) -> list[str]:
         md += ["_No candidate is labelled yet: run `evorew label RUN`, then this report._", ""]
     weight_map = f"figures/{WEIGHT_MAP}.png" if _has_weight_map(cands) else None
     return md + [paper_comparison(cands, weight_map), "", speed_reference(run), ""]
+
+
+#: Fill difference (in target masses) between a policy's mean action and the same policy with
+#: its training noise above which the report flags it: the seed-2 w_t = 100 s policy that meets
+#: the rubric differs by 0.03, the two that fail by 0.11 and 0.17 (BENCHMARKS.md, session 20).
+NOISE_GAP_TOLERANCE = 0.05
+_NOISE_COLUMNS = ("poured_mean", "sampled_poured_mean", "eval_return_mean", "sampled_return_mean")
+
+
+def noise_gaps(cands: pd.DataFrame, tolerance: float = NOISE_GAP_TOLERANCE) -> pd.DataFrame:
+    """The done candidates whose mean action fills more than ``tolerance`` (target masses)
+    differently from the same policy with its training noise (``SearchConfig.noise_check``),
+    largest gap first, with the gap (``sampled - mean``) in ``fill_gap`` and ``return_gap``.
+    Empty when no candidate was noise-checked."""
+    if not set(_NOISE_COLUMNS) <= set(cands.columns):
+        return pd.DataFrame(columns=["candidate", "fill_gap", "return_gap"])
+    done = cands[(cands["status"] == "done") & cands["sampled_poured_mean"].notna()].copy()
+    done["fill_gap"] = done["sampled_poured_mean"] - done["poured_mean"]
+    done["return_gap"] = done["sampled_return_mean"] - done["eval_return_mean"]
+    out = done[done["fill_gap"].abs() > tolerance]
+    return out.reindex(out["fill_gap"].abs().sort_values(ascending=False).index)
+
+
+def _noise_section(cands: pd.DataFrame) -> list[str]:
+    """Where a policy's mean action (what the labels describe) is not the noisy policy PPO
+    optimised; nothing for a run without the noise check."""
+    if "sampled_poured_mean" not in cands or not cands["sampled_poured_mean"].notna().any():
+        return []
+    checked = int(((cands["status"] == "done") & cands["sampled_poured_mean"].notna()).sum())
+    gaps = noise_gaps(cands)
+    md = [
+        "## The mean action against the trained policy",
+        "",
+        "PPO optimises each policy with its exploration noise; evaluation, the labels and the "
+        "recordings use its mean action. Every policy was also run with its training noise over "
+        f"the same episodes. **{len(gaps)} of {checked}** fill more than "
+        f"{NOISE_GAP_TOLERANCE:g} of the target differently with the noise than without: their "
+        "label describes a behaviour that training did not score (on the pour: slow pours held "
+        "at the lip, where a dithered glass pours more than a still one).",
+        "",
+    ]
+    if len(gaps):
+        cols = [c for c in ("candidate", "w_t", "w_e", "seed", "label") if c in gaps]
+        table = gaps[cols + list(_NOISE_COLUMNS) + ["fill_gap", "return_gap"]].rename(
+            columns={
+                "poured_mean": "fill (mean)",
+                "sampled_poured_mean": "fill (noise)",
+                "eval_return_mean": "return (mean)",
+                "sampled_return_mean": "return (noise)",
+            }
+        )
+        md += [markdown_table(table), ""]
+    return md
 
 
 def _paper_sections(cands: pd.DataFrame, effort: dict[str, float]) -> list[str]:

@@ -12,7 +12,8 @@
 A backend is a picklable object with ``train(jobs, settings, on_update=None) ->
 list[TrainOutput]`` (one per job, in order; may raise; ``on_update(candidate, row)`` is called
 with each training update's metrics row as it happens), ``evaluate(job, checkpoint_bytes,
-settings) -> list[EpisodeRecord]`` and
+settings, deterministic=True) -> list[EpisodeRecord]`` (``deterministic=False``: the policy with
+the exploration noise it was trained with, over the same episodes) and
 ``features(records) -> DataFrame`` (one row per episode).
 """
 
@@ -52,7 +53,9 @@ class Backend(Protocol):
         self, jobs: list, settings: Any, on_update: OnUpdate | None = None
     ) -> list[TrainOutput]: ...
 
-    def evaluate(self, job: Any, checkpoint: bytes, settings: Any) -> list[EpisodeRecord]: ...
+    def evaluate(
+        self, job: Any, checkpoint: bytes, settings: Any, deterministic: bool = True
+    ) -> list[EpisodeRecord]: ...
 
     def features(self, records: list[EpisodeRecord]) -> pd.DataFrame: ...
 
@@ -103,10 +106,13 @@ class PPOBackend:
             outs.append(TrainOutput(_checkpoint_bytes(ck), met, steps, diverged))
         return outs
 
-    def evaluate(self, job: Any, checkpoint: bytes, settings: Any) -> list[EpisodeRecord]:
+    def evaluate(
+        self, job: Any, checkpoint: bytes, settings: Any, deterministic: bool = True
+    ) -> list[EpisodeRecord]:
         from evorew.pour.evaluate import evaluate
 
-        policy = _load_checkpoint(checkpoint).policy(deterministic=True)
+        # the sampled policy's noise is seeded by the evaluation seed: a re-evaluation repeats
+        policy = _load_checkpoint(checkpoint).policy(deterministic, seed=settings.eval_seed)
         return evaluate(
             policy,
             settings.eval_episodes,
@@ -190,9 +196,13 @@ class FakeBackend:
         )
         return TrainOutput(buf.getvalue(), metrics, steps)
 
-    def evaluate(self, job: Any, checkpoint: bytes, settings: Any) -> list[EpisodeRecord]:
+    def evaluate(
+        self, job: Any, checkpoint: bytes, settings: Any, deterministic: bool = True
+    ) -> list[EpisodeRecord]:
         with np.load(io.BytesIO(checkpoint)) as z:
             theta = z["theta"]
+        if not deterministic:  # the "training noise": a seeded perturbation of the policy
+            theta = theta + np.random.default_rng(settings.eval_seed).normal(0.0, 0.05, 2)
         return [
             fake_record(
                 theta, settings.eval_seed + k, settings.fake.steps, f"policy:{job.candidate}"

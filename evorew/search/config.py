@@ -112,6 +112,14 @@ class SearchConfig:
     """Evaluation episodes per trained policy (paper: 10)."""
     eval_seed: int = 12345
     """Seed of the evaluation episodes, the same for every policy (common initial states)."""
+    noise_check: bool = True
+    """Evaluate every policy a second time over the same episodes with the exploration noise
+    it was trained with (``Checkpoint.policy(deterministic=False)``), and store its fill and
+    return beside the mean action's (``sampled_poured_mean``, ``sampled_return_mean``,
+    ``eval_return_mean``). PPO optimises the noisy policy, the labels describe its mean: where
+    the two part, the report says so (:func:`evorew.record.report.noise_gaps`). On the pour
+    they part at slow pours held at the lip, where a dithered glass pours more than a still
+    one (BENCHMARKS.md, session 20). Costs ``eval_episodes`` more episodes per policy."""
     population: int = 25
     """Candidates trained in lockstep per chunk (and explore's children per generation)."""
     chunk_size: int = 0
@@ -197,6 +205,10 @@ class SearchConfig:
         need(len(self.seeds) >= 1, "seeds needs at least one seed")
         need(len(set(self.seeds)) == len(self.seeds), f"seeds has duplicates: {self.seeds}")
         need(self.eval_episodes >= 1, "eval_episodes must be >= 1")
+        need(
+            isinstance(self.noise_check, bool),
+            f"noise_check must be true or false, got {self.noise_check!r}",
+        )
         need(self.population >= 1, "population must be >= 1")
         need(self.chunk_size >= 0, "chunk_size must be >= 0 (0 = population)")
         need(self.physics_threads >= 0, "physics_threads must be >= 0 (0 = every CPU)")

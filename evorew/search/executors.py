@@ -30,6 +30,7 @@ import pandas as pd
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import EpisodeRecord
 from evorew.ppo.config import PPOConfig
+from evorew.reward import RewardWeights, reward
 from evorew.search.backends import Backend, TrainOutput, get_backend
 from evorew.search.config import FakeBackendConfig
 
@@ -66,6 +67,8 @@ class ChunkSettings:
       max_diverged_share: the share of diverged training or evaluation episodes above which
         a candidate fails.
       physics_threads: threads stepping the chunk's simulations (results do not depend on it).
+      noise_check: also evaluate each policy with its training noise
+        (``SearchConfig.noise_check``).
     """
 
     task: TaskConfig
@@ -76,6 +79,7 @@ class ChunkSettings:
     fake: FakeBackendConfig = FakeBackendConfig()
     max_diverged_share: float = 0.1
     physics_threads: int = 1
+    noise_check: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -91,7 +95,8 @@ class CandidateResult:
       episodes: encoded ``episode_XXX.npz`` files, in order.
       features: behaviour features, one row per episode, or None.
       summary: table fields: train_env_steps, train_seconds, eval_seconds, final_return,
-        poured_mean, spilled_mean, time_to_target_mean.
+        poured_mean, spilled_mean, time_to_target_mean, eval_return_mean and, with
+        ``noise_check``, sampled_poured_mean and sampled_return_mean.
     """
 
     candidate: str
@@ -122,6 +127,15 @@ def summarise_records(records: list[EpisodeRecord]) -> dict[str, float]:
         "spilled_mean": float(np.mean(spilled)),
         "time_to_target_mean": float(np.mean(ttt)) if ttt else float("nan"),
     }
+
+
+def episode_returns(
+    records: list[EpisodeRecord], weights: tuple[float, float, float]
+) -> np.ndarray:
+    """[episodes] each record's return under ``weights`` (w_a, w_t, w_e): the paper's reward
+    (:func:`evorew.reward.reward`) summed over the episode."""
+    w = RewardWeights.from_array(weights)
+    return np.array([float(reward(r.accuracy, r.time, r.effort, w).sum()) for r in records])
 
 
 def _encode(record: EpisodeRecord) -> bytes:
@@ -237,6 +251,11 @@ def _evaluate(
             observer.evaluated(job.candidate, records)
         feats = backend.features(records)
         summary.update(summarise_records(records))
+        summary["eval_return_mean"] = float(episode_returns(records, job.weights).mean())
+        if settings.noise_check:
+            noisy = backend.evaluate(job, out.checkpoint, settings, deterministic=False)
+            summary["sampled_poured_mean"] = summarise_records(noisy)["poured_mean"]
+            summary["sampled_return_mean"] = float(episode_returns(noisy, job.weights).mean())
         episodes = tuple(_encode(r) for r in records)
     except Exception as e:  # noqa: BLE001
         summary["eval_seconds"] = time.perf_counter() - t0

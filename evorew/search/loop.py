@@ -61,6 +61,7 @@ def settings_of(config: SearchConfig) -> ChunkSettings:
         config.fake,
         config.max_diverged_share,
         physics_threads(config),
+        config.noise_check,
     )
 
 

@@ -111,3 +111,27 @@ def test_the_sampling_figure_follows_the_runs_time_scale(tmp_path):
     (run / "run.json").write_text(json.dumps(meta))
     base, sigma, chosen, log = sampling_inputs(load_run(run))
     assert log == ("w_t",) and base["w_t"] == 4.0 and sigma["w_t"] == 2.0
+
+
+def test_the_report_flags_policies_whose_mean_is_not_the_trained_policy():
+    from evorew.record.report import NOISE_GAP_TOLERANCE, _noise_section, noise_gaps
+
+    cands = pd.DataFrame(
+        {
+            "candidate": ["a", "b", "c", "d"],
+            "status": ["done", "done", "done", "failed"],
+            "label": ["slow pour", "base pour", "fast pour", ""],
+            "poured_mean": [0.90, 1.02, 0.95, 0.1],
+            "sampled_poured_mean": [1.07, 0.99, 0.95 - NOISE_GAP_TOLERANCE * 1.2, 0.9],
+            "eval_return_mean": [7.0, 7.9, 1.7, 0.0],
+            "sampled_return_mean": [7.3, 7.8, 1.6, 1.0],
+        }
+    )
+    gaps = noise_gaps(cands)
+    assert list(gaps["candidate"]) == ["a", "c"]  # largest first; b within; d not done
+    assert gaps["fill_gap"].iloc[0] == pytest.approx(0.17)
+    assert gaps["return_gap"].iloc[0] == pytest.approx(0.3)
+    text = "\n".join(_noise_section(cands))
+    assert "**2 of 3**" in text and "| a |" in text and "| b |" not in text
+    assert _noise_section(cands.drop(columns="sampled_poured_mean")) == []  # not checked
+    assert noise_gaps(cands.drop(columns="sampled_poured_mean")).empty

@@ -86,3 +86,27 @@ def test_a_candidate_trains_and_evaluates_the_same_alone_and_in_a_chunk():
         {k: v for k, v in inside.summary.items() if k not in timing},
         {k: v for k, v in alone.summary.items() if k not in timing},
     )
+
+
+def test_the_noise_check_scores_the_trained_noisy_policy_beside_its_mean():
+    """With ``noise_check`` a policy is also run with the noise it was trained with (here std
+    exp(-1)) over the same episodes; its fill and return are stored beside the mean's, and a
+    second evaluation repeats them (the noise is seeded by the evaluation seed)."""
+    from evorew.search.executors import episode_returns
+
+    settings = dataclasses.replace(SETTINGS, noise_check=True)
+    me = CandidateJob("me", (1.0, 3.0, 0.5), seed=11)
+    (a,) = run_chunk([me], settings)
+    (b,) = run_chunk([me], settings)
+    assert a.status == "done", a.reason
+    s = a.summary
+    records = [_record(e) for e in a.episodes]
+    assert s["eval_return_mean"] == pytest.approx(episode_returns(records, me.weights).mean())
+    assert np.isfinite([s["sampled_poured_mean"], s["sampled_return_mean"]]).all()
+    assert s["sampled_return_mean"] != s["eval_return_mean"]  # the noise acted
+    assert {k: b.summary[k] for k in ("sampled_poured_mean", "sampled_return_mean")} == {
+        k: s[k] for k in ("sampled_poured_mean", "sampled_return_mean")
+    }
+    (off,) = run_chunk([me], SETTINGS)
+    assert "sampled_return_mean" not in off.summary
+    assert off.summary["eval_return_mean"] == s["eval_return_mean"]

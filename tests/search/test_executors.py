@@ -51,10 +51,10 @@ def test_same_jobs_same_results_and_fraction_must_match():
 
 
 class _BadEval(FakeBackend):
-    def evaluate(self, job, checkpoint, settings):
+    def evaluate(self, job, checkpoint, settings, deterministic=True):
         if job.candidate == "c0":
             raise FloatingPointError("boom")
-        recs = super().evaluate(job, checkpoint, settings)
+        recs = super().evaluate(job, checkpoint, settings, deterministic)
         warn = ("physics diverged at t=0.10 s; the simulation was reset",)
         return [dataclasses.replace(recs[0], warnings=warn)] + recs[1:]
 
@@ -73,3 +73,16 @@ def test_evaluation_errors_and_diverged_episodes_fail_the_candidate():
     assert res[1].status == "failed" and "diverged in 1 of 2 evaluation" in res[1].reason
     res = run_chunk(_jobs(2), settings, backend=_Short())
     assert all(r.status == "failed" and "backend returned" in r.reason for r in res)
+
+
+def test_the_noise_check_fills_its_columns_and_can_be_turned_off(tmp_path):
+    from evorew.search.loop import run_grid
+
+    on = run_grid(fast_config(), tmp_path / "on").candidates()
+    off = run_grid(fast_config("noise_check=false"), tmp_path / "off").candidates()
+    cols = ["sampled_poured_mean", "sampled_return_mean"]
+    assert on[cols].notna().all().all() and off[cols].isna().all().all()
+    assert on["eval_return_mean"].notna().all()
+    np.testing.assert_allclose(on["eval_return_mean"], off["eval_return_mean"])
+    with pytest.raises(ValueError, match="noise_check must be true or false"):
+        fast_config("noise_check=2")
