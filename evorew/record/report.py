@@ -321,9 +321,13 @@ def _noise_section(cands: pd.DataFrame) -> list[str]:
         "PPO optimises each policy with its exploration noise; evaluation, the labels and the "
         "recordings use its mean action. Every policy was also run with its training noise over "
         f"the same episodes. **{len(gaps)} of {checked}** fill more than "
-        f"{NOISE_GAP_TOLERANCE:g} of the target differently with the noise than without: their "
-        "label describes a behaviour that training did not score (on the pour: slow pours held "
-        "at the lip, where a dithered glass pours more than a still one).",
+        f"{NOISE_GAP_TOLERANCE:g} of the target differently with the noise than without"
+        + (
+            ": their label describes a behaviour that training did not score (on the pour: slow "
+            "pours held at the lip, where a dithered glass pours more than a still one)."
+            if len(gaps)
+            else "; every label describes the behaviour training scored."
+        ),
         "",
     ]
     if len(gaps):

@@ -133,5 +133,8 @@ def test_the_report_flags_policies_whose_mean_is_not_the_trained_policy():
     assert gaps["return_gap"].iloc[0] == pytest.approx(0.3)
     text = "\n".join(_noise_section(cands))
     assert "**2 of 3**" in text and "| a |" in text and "| b |" not in text
+    close = cands.assign(sampled_poured_mean=cands["poured_mean"])
+    assert "**0 of 3**" in "\n".join(_noise_section(close))
+    assert "every label describes the behaviour training scored" in "\n".join(_noise_section(close))
     assert _noise_section(cands.drop(columns="sampled_poured_mean")) == []  # not checked
     assert noise_gaps(cands.drop(columns="sampled_poured_mean")).empty
