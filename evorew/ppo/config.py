@@ -342,7 +342,8 @@ def _is_num(v: Any) -> bool:
 #: policies at >= 8/10, against 61 and 4 for lambda 0.95 at 1.6M steps (BENCHMARKS.md, session
 #: 19). From scratch on seeds 0 and 1, w_t = 1 and 10 s and w_e = 0 and 1 met 10 of 10 and w_t =
 #: 100 s 5 and 6 of 10: its slow pour's mean action pours less than the noisy policy trained
-#: (BENCHMARKS.md, session 20). 3.2M steps are 12,800 episodes of 10 s.
+#: (BENCHMARKS.md, session 20); on seeds 2 and 3, 8 and 7 of 10 (session 21). 3.2M steps are
+#: 12,800 episodes of 10 s.
 POUR_BASELINE = PPOConfig(
     envs_per_member=32,
     rollout_steps=128,
