@@ -106,6 +106,32 @@ class BatchEnv:
         self.last = self._measure()
         return self._obs()
 
+    def episode_start(self) -> np.ndarray | None:
+        """The episode counts [N] when every simulation has just started a new episode (no step
+        taken in it yet), else None: the points at which :meth:`restart` can rebuild the
+        state."""
+        return self.episode_count.copy() if (self.steps == 0).all() else None
+
+    def restart(self, episode_count: np.ndarray) -> np.ndarray:
+        """Put every simulation at the start of its ``episode_count[i]``-th episode (counting
+        from 1, as :attr:`episode_count` does after a reset) and return the observations.
+
+        An episode is drawn from the simulation's seed and count alone and a reset leaves no
+        trace of the episode before it, so this is the state an automatic reset in :meth:`step`
+        left when :meth:`episode_start` gave these counts: bit for bit, which lets a training
+        run killed between updates go on where it stopped (:mod:`evorew.ppo.train_state`)."""
+        counts = np.asarray(episode_count)
+        if counts.shape != (self.num_envs,) or not np.issubdtype(counts.dtype, np.integer):
+            raise ValueError(
+                f"episode_count must be {self.num_envs} integers, got {counts.dtype} {counts.shape}"
+            )
+        if (counts < 1).any():
+            raise ValueError("episode_count counts from 1 (the first episode after a reset)")
+        self.episode_count[:] = counts - 1
+        self.reset_sims(np.arange(self.num_envs))
+        self.last = self._measure()
+        return self._obs()
+
     def episode_rng(self, i: int) -> np.random.Generator:
         """The generator of simulation ``i``'s current episode (its seed and episode count)."""
         return np.random.default_rng([*self._entropy[i], int(self.episode_count[i])])

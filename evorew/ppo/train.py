@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import jax
@@ -24,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 import pandas as pd
 
+from evorew.ppo import train_state
 from evorew.ppo.acting import (
     Batch,
     EpisodeTracker,
@@ -103,6 +105,7 @@ def train_population(
     progress: bool = True,
     snapshot_every: int = 0,
     snapshot: Callable[[int, list[Checkpoint]], None] | None = None,
+    state_file: str | Path | None = None,
 ) -> TrainResult:
     """Train P members, member ``i`` under reward weights ``weights[i]`` with seed ``seeds[i]``.
 
@@ -125,6 +128,13 @@ def train_population(
         ``2 snapshot_every - 1``, ...) with every member's policy as that update left it (log-std
         capped), so that a policy's path through training can be evaluated afterwards
         (``benchmarks/policy_path.py``). The snapshots change nothing in the training.
+      state_file: where to keep the run's state between updates (:mod:`evorew.ppo.train_state`):
+        it is written after every update at which every simulation starts a new episode and
+        after the last one, and a call that finds a state written by the same run goes on from
+        the update after it, to the same result as a run never stopped. The env must be able to
+        restart its simulations at given episode counts (``episode_start()`` and
+        ``restart(counts)``, as :class:`evorew.pour.batch.BatchEnv`). The caller deletes the
+        file once it has stored the result.
 
     Returns:
       :class:`TrainResult`. A member's checkpoint and metrics (timing columns aside) depend
@@ -151,10 +161,29 @@ def train_population(
     w_dev = jnp.asarray(weights)
     obs = check_obs(env.reset(sim_seeds), n, d)
     tracker, keeper = EpisodeTracker(n, e), _Keeper(p, config)
-    bar = _Bar(config.num_updates) if progress else None
     rows: list[dict] = []
-    start = time.perf_counter()
-    for u in range(config.num_updates):
+    first, wall0, fp = 0, 0.0, ""
+    if state_file is not None:
+        if not (hasattr(env, "restart") and hasattr(env, "episode_start")):
+            raise ValueError(
+                "state_file needs an env that restarts its simulations at given episode counts "
+                "(episode_start() and restart(counts), as evorew.pour.batch.BatchEnv)"
+            )
+        sizes = (n, d, a, c)
+        fp = train_state.fingerprint(config, weights, seeds, init, sizes, env_config(env))
+        saved = _resume(state_file, fp, states, explore, env, sim_seeds, d, config.num_updates)
+        if saved is not None:
+            states = jax.tree.map(jnp.asarray, saved.states)
+            explore = jax.tree.map(jnp.asarray, saved.explore)
+            if saved.obs is not None:
+                obs = saved.obs
+            tracker.sums = np.array(saved.tracker_sums)
+            keeper.restore(saved.keeper)
+            rows = list(saved.rows)
+            first, wall0 = saved.update + 1, saved.wall_s
+    bar = _Bar(config.num_updates, first) if progress else None
+    start = time.perf_counter() - wall0
+    for u in range(first, config.num_updates):
         t0, physics0 = time.perf_counter(), env.seconds
         batch, obs, explore = collect_rollout(env, act, states, obs, explore, t_steps)
         t1 = time.perf_counter()
@@ -182,6 +211,8 @@ def train_population(
         lr = current_lr(config, states, p, u * config.epochs * config.minibatches)
         new_rows = metric_rows(u, config, weights, episodes, m, batch, timing, lr)
         rows.extend(new_rows)
+        if state_file is not None:
+            _save(state_file, fp, u, config, env, states, explore, obs, tracker, keeper, rows)
         if callback is not None:
             callback(new_rows)
         if bar is not None:
@@ -208,6 +239,58 @@ class _StepClock:
             return self.env.step(actions)
         finally:
             self.seconds += time.perf_counter() - t0
+
+
+def env_config(env: Any) -> Any:
+    """The env's task config, if it has one (part of a training state's fingerprint)."""
+    return getattr(env, "config", None)
+
+
+def _resume(path, fp, states, explore, env, sim_seeds, d, updates) -> train_state.TrainState | None:
+    """The saved state to go on from, with ``env`` restarted where it stopped; None (after a
+    warning for an unusable file) to train from the first update."""
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        saved = train_state.load(path, fp, states, explore)
+    except train_state.TrainStateError as err:
+        train_state.set_aside(path, str(err))
+        return None
+    if saved.update + 1 >= updates:
+        return saved  # trained to the end: the env is not needed again
+    obs = check_obs(env.restart(saved.episode_count), len(sim_seeds), d)
+    if saved.obs is None or not np.array_equal(obs, saved.obs):
+        train_state.set_aside(
+            path,
+            f"{path}: the env restarted at the saved episodes does not give the saved "
+            "observations (the task's code or config changed since it was written)",
+        )
+        env.reset(sim_seeds)  # as the run's first reset left it
+        return None
+    return saved
+
+
+def _save(path, fp, u, config, env, states, explore, obs, tracker, keeper, rows) -> None:
+    """Write the training state after update ``u`` where it can be restored: at the last update,
+    or when every simulation has just started an episode."""
+    last = u + 1 == config.num_updates
+    counts = None if last else env.episode_start()
+    if not last and counts is None:
+        return
+    ts = train_state.TrainState(
+        update=u,
+        updates=config.num_updates,
+        states=jax.tree.map(np.asarray, states),
+        explore=jax.tree.map(np.asarray, explore),
+        tracker_sums=tracker.sums,
+        keeper=keeper.dump(),
+        rows=rows,
+        wall_s=rows[-1]["wall_s"],
+        obs=None if last else np.asarray(obs),
+        episode_count=counts,
+    )
+    train_state.save(path, fp, ts)
 
 
 def act_keys(seeds: Sequence[int]) -> jax.Array:
@@ -326,6 +409,21 @@ class _Keeper:
                 self.best[i], self.update[i] = score, u
                 self.states[i] = jax.tree.map(lambda x, i=i: np.asarray(x[i]), acted)
 
+    def dump(self) -> dict:
+        """What :mod:`evorew.ppo.train_state` saves of it."""
+        return {
+            "recent": self.recent,
+            "best": self.best,
+            "update": self.update,
+            "states": self.states,
+        }
+
+    def restore(self, saved: dict) -> None:
+        """Take the fields of a :meth:`dump` back."""
+        self.recent = [list(q) for q in saved["recent"]]
+        self.best, self.update = list(saved["best"]), list(saved["update"])
+        self.states = list(saved["states"])
+
     def member(self, i: int, final: Any) -> Any:
         """Member ``i``'s state to hand back: the kept one, else the final one."""
         if self.states[i] is not None:
@@ -381,10 +479,10 @@ class _Bar:
     """The tqdm bar: mean over members of each member's last finite return and poured
     fraction, and the population's steps/s."""
 
-    def __init__(self, total: int):
+    def __init__(self, total: int, done: int = 0):
         from tqdm.auto import tqdm
 
-        self.bar = tqdm(total=total, desc="ppo", unit="upd")
+        self.bar = tqdm(total=total, initial=done, desc="ppo", unit="upd")
         self.shown: dict[str, dict[int, float]] = {"return": {}, "poured_fraction": {}}
 
     def show(self, rows: list[dict], sps: float) -> None:

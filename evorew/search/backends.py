@@ -20,6 +20,7 @@ the exploration noise it was trained with, over the same episodes) and
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import io
 import tempfile
 import time
@@ -60,6 +61,13 @@ class Backend(Protocol):
     def features(self, records: list[EpisodeRecord]) -> pd.DataFrame: ...
 
 
+def train_state_path(folder: str | Path, candidates: list[str]) -> Path:
+    """Where the chunk of ``candidates`` (in chunk order) keeps its training state
+    (``ChunkSettings.train_state_dir``)."""
+    digest = hashlib.sha256("\n".join(candidates).encode()).hexdigest()[:16]
+    return Path(folder) / f"chunk-{digest}.npz"
+
+
 # -- the real backend ------------------------------------------------------------------------
 def _load_checkpoint(data: bytes) -> Any:
     from evorew.ppo.checkpoint import Checkpoint
@@ -87,6 +95,8 @@ class PPOBackend:
         ppo = settings.ppo.scaled(jobs[0].train_fraction)
         init = [None if j.init is None else _load_checkpoint(j.init) for j in jobs]
         task, threads = settings.task, getattr(settings, "physics_threads", 1)
+        folder = getattr(settings, "train_state_dir", "")
+        state = train_state_path(folder, [j.candidate for j in jobs]) if folder else None
         result = train_population(
             lambda n, seed: BatchEnv(n, seed, task, threads=threads),
             np.array([j.weights for j in jobs], np.float32),
@@ -95,6 +105,7 @@ class PPOBackend:
             init=None if all(i is None for i in init) else init,
             callback=None if on_update is None else _per_candidate(jobs, on_update),
             progress=False,
+            state_file=state,
         )
         outs = []
         for m, ck in enumerate(result.checkpoints):

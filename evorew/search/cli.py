@@ -289,6 +289,7 @@ def summary(store: RunStore) -> dict[str, Any]:
         .head(5)
         .to_dict("records"),
     }
+    out["in_training"] = _saved_chunks(store) if counts["running"] else []
     done = t[t["status"] == "done"]
     if len(done):
         score = task_score(done["poured_mean"], done["spilled_mean"])
@@ -314,6 +315,18 @@ def summary(store: RunStore) -> dict[str, Any]:
     return out
 
 
+def _saved_chunks(store: RunStore) -> list[dict[str, Any]]:
+    """The training states kept by the chunks in training (``RUN/train_state``): where a
+    resume of each goes on from."""
+    from evorew.ppo.train_state import peek
+
+    out = []
+    for path in sorted((store.path / "train_state").glob("chunk-*.npz")):
+        if (head := peek(path)) is not None:
+            out.append({"file": path.name, **head})
+    return out
+
+
 def _print_status(s: dict[str, Any]) -> None:
     print(
         f"{s['run']} ({s['mode']}): {s['done']} done, {s['running']} running, "
@@ -335,6 +348,11 @@ def _print_status(s: dict[str, Any]) -> None:
         )
     for f in s["failures"]:
         print(f"  failed:     {f['candidate']}: {f['reason']}")
+    for c in s.get("in_training", []):
+        print(
+            f"  saved:      {c['file']} after update {c['update'] + 1} of {c['updates']} "
+            "(a resume goes on from there)"
+        )
 
 
 def cmd_status(args: argparse.Namespace) -> int:

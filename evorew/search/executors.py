@@ -69,6 +69,11 @@ class ChunkSettings:
       physics_threads: threads stepping the chunk's simulations (results do not depend on it).
       noise_check: also evaluate each policy with its training noise
         (``SearchConfig.noise_check``).
+      train_state_dir: a folder the worker can write, where a chunk keeps its training state
+        between updates (:func:`evorew.search.backends.train_state_path`,
+        :mod:`evorew.ppo.train_state`), so that a
+        chunk killed mid-training goes on where it stopped when it is run again, to the same
+        result; empty: none (a killed chunk trains again from its first update).
     """
 
     task: TaskConfig
@@ -80,6 +85,7 @@ class ChunkSettings:
     max_diverged_share: float = 0.1
     physics_threads: int = 1
     noise_check: bool = False
+    train_state_dir: str = ""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

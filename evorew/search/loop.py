@@ -22,6 +22,7 @@ import pandas as pd
 from evorew import resources
 from evorew.config import from_dict, to_dict
 from evorew.reward import RewardWeights
+from evorew.search.backends import train_state_path
 from evorew.search.config import BudgetConfig, SearchConfig
 from evorew.search.executors import (
     CandidateJob,
@@ -143,6 +144,30 @@ def _write_results(store: RunStore, results: list[CandidateResult]) -> None:
     )
 
 
+def train_state_dir(store: RunStore, config: SearchConfig) -> Path | str:
+    """``RUN/train_state``, where the chunks in training keep their state between updates, so
+    that a run killed mid-chunk goes on where it stopped (:mod:`evorew.ppo.train_state`); ""
+    (none) for a Ray cluster joined by address, whose workers may not see this folder."""
+    if config.executor == "ray" and config.address:
+        return ""
+    return store.path / "train_state"
+
+
+def _drop_train_states(folder: str, chunk: list[str]) -> None:
+    """Delete a stored chunk's training states (its own, and those of its members retrained
+    alone after it failed)."""
+    if not folder:
+        return
+    for ids in [chunk, *([c] for c in chunk)]:
+        path = train_state_path(folder, ids)
+        path.unlink(missing_ok=True)
+        path.with_name(path.name + ".unusable").unlink(missing_ok=True)
+    try:
+        Path(folder).rmdir()  # once no chunk is left in training
+    except OSError:
+        pass
+
+
 def _chunk_updates(config: SearchConfig, jobs: list[CandidateJob]) -> int:
     """PPO updates a chunk of ``jobs`` trains for (fine-tuning trains a fraction)."""
     return config.ppo.scaled(jobs[0].train_fraction).num_updates
@@ -168,7 +193,9 @@ def run_candidates(
     planned = _chunks(table[table["candidate"].isin(ids)], config.chunk)
     finished = set(table.loc[table["status"].isin(FINISHED), "candidate"])
     queue = [c for c in ([i for i in ch if i not in finished] for ch in planned) if c]
-    settings = settings_of(config)
+    settings = dataclasses.replace(
+        settings_of(config), train_state_dir=str(train_state_dir(store, config))
+    )
     in_flight: dict[Any, list[str]] = {}
     stop = ""
     while queue or in_flight:
@@ -192,8 +219,9 @@ def run_candidates(
         if not in_flight:
             break
         handle, results = executor.wait(list(in_flight))
-        in_flight.pop(handle)
+        done = in_flight.pop(handle)
         _write_results(store, results)
+        _drop_train_states(settings.train_state_dir, done)
         if live is not None:
             live.finished(store, results)
     return stop
