@@ -170,7 +170,8 @@ def train_population(
                 "(episode_start() and restart(counts), as evorew.pour.batch.BatchEnv)"
             )
         sizes = (n, d, a, c)
-        fp = train_state.fingerprint(config, weights, seeds, init, sizes, env_config(env))
+        task = getattr(env, "config", None)  # the env's task config, if it has one
+        fp = train_state.fingerprint(config, weights, seeds, init, sizes, task)
         saved = _resume(state_file, fp, states, explore, env, sim_seeds, d, config.num_updates)
         if saved is not None:
             states = jax.tree.map(jnp.asarray, saved.states)
@@ -239,11 +240,6 @@ class _StepClock:
             return self.env.step(actions)
         finally:
             self.seconds += time.perf_counter() - t0
-
-
-def env_config(env: Any) -> Any:
-    """The env's task config, if it has one (part of a training state's fingerprint)."""
-    return getattr(env, "config", None)
 
 
 def _resume(path, fp, states, explore, env, sim_seeds, d, updates) -> train_state.TrainState | None:

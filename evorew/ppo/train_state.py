@@ -36,7 +36,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from evorew.io import HEADER_KEY, check_header, load_npz, save_npz
+from evorew.io import check_header, load_npz, save_npz
 
 FORMAT_KIND = "evorew.ppo.TrainState"
 FORMAT_VERSION = 1
@@ -187,16 +187,12 @@ def load(path: str | Path, fp: str, like_states: Any, like_explore: Any) -> Trai
 
 
 def peek(path: str | Path) -> dict | None:
-    """``{"update", "updates", "wall_s"}`` of the state saved at ``path`` (its header only),
-    or None if it is not a readable training state (for ``evorew status``)."""
-    import zipfile
-
+    """``{"update", "updates", "wall_s"}`` of the state saved at ``path``, or None if it is not
+    a readable training state (for ``evorew status``)."""
     try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(z[HEADER_KEY].tobytes().decode())
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
-        return None
-    if not isinstance(header, dict) or header.get("kind") != FORMAT_KIND:
+        header, _ = load_npz(Path(path), TrainStateError, "training state", "")
+        check_header(header, FORMAT_KIND, FORMAT_VERSION, path, TrainStateError, "")
+    except TrainStateError:
         return None
     return {k: header.get(k) for k in ("update", "updates", "wall_s")}
 

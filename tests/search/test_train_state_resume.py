@@ -4,15 +4,12 @@ training state, not from its first update, and ends with the table of a run neve
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
 import sys
 import time
-import zipfile
 
-import numpy as np
 import pandas as pd
 import pytest
 
@@ -53,11 +50,8 @@ SETTINGS = [
 def _saved_update(folder) -> int | None:
     """The update of the newest readable training state in ``folder``, or None."""
     for path in sorted(folder.glob("chunk-*.npz")):
-        try:
-            with np.load(path) as z:
-                return json.loads(z["__header__"].tobytes())["update"]
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile, EOFError):
-            continue
+        if (head := train_state.peek(path)) is not None:
+            return head["update"]
     return None
 
 
