@@ -145,8 +145,9 @@ def _sample(env: BatchEnv, gpos0: np.ndarray, cols: dict[str, list]) -> None:
 def _still_pouring(env: BatchEnv, arr: dict[str, np.ndarray]) -> np.ndarray:
     """[N] bool: the glass lost a particle in the closing window, or a poured one still moves."""
     speed = np.linalg.norm(env.sim.qvel[:, env.layout.particle_dof], axis=-1)  # [N, P]
-    window = max(1, int(round(STILL_POURING_WINDOW / env.control_dt)))
     glass = arr["outcomes"][:, :, GLASS]
+    # an episode shorter than the window is judged over the whole episode
+    window = min(max(1, int(round(STILL_POURING_WINDOW / env.control_dt))), glass.shape[1])
     moving = ((arr["classes"][:, -1] != GLASS) & (speed > SETTLED_SPEED)).any(-1)
     return (glass[:, -window] > glass[:, -1]) | moving
 

@@ -129,6 +129,17 @@ def test_records_note_joint_velocity_limit_violations():
     assert any("velocity limit" in w for w in wild.warnings)
 
 
+def test_an_episode_shorter_than_the_still_pouring_window_is_evaluated():
+    from evorew.pour.actions import action_dim
+    from evorew.pour.evaluate import STILL_POURING_WINDOW, evaluate
+
+    cfg = TaskConfig(n_particles=4, episode_seconds=0.2)
+    assert cfg.episode_steps < STILL_POURING_WINDOW * cfg.control_hz
+    hold = lambda obs: np.zeros((len(obs), action_dim(cfg)))  # noqa: E731
+    (rec,) = evaluate(hold, 1, seed=0, config=cfg)
+    assert len(rec.time) == cfg.episode_steps and not rec.still_pouring  # upright and still
+
+
 def test_a_reset_restarts_the_whole_controller_state():
     """After an episode the next one starts from scratch: the commanded pose, its filtered goal
     and the last action all restart (the same seed and actions give the same episode)."""
