@@ -153,12 +153,21 @@ def train_state_dir(store: RunStore, config: SearchConfig) -> Path | str:
     return store.path / "train_state"
 
 
-def _drop_train_states(folder: str, chunk: list[str]) -> None:
-    """Delete a stored chunk's training states (its own, and those of its members retrained
-    alone after it failed)."""
+def _drop_train_states(folder: str, chunk: list[str], results: list[CandidateResult]) -> None:
+    """Delete a stored chunk's training states: its own, and those of its members retrained
+    alone after it failed, except the states the retry of its failed members
+    (``resume --retry-failed``) will look for. That retry trains the failed members as one
+    chunk, so a chunk lost whole (its worker or its Ray cluster gone) keeps its own state, and
+    each failed member keeps its own (a chunk whose training raises retrains each member
+    alone). The retry then goes on from the last saved update instead of from the start; a
+    failure of the chunk's own repeats from there, to the same result."""
     if not folder:
         return
+    failed = [c for c in chunk if c in {r.candidate for r in results if r.status != "done"}]
+    keep = {tuple(failed), *((c,) for c in failed)} if failed else set()
     for ids in [chunk, *([c] for c in chunk)]:
+        if tuple(ids) in keep:
+            continue
         path = train_state_path(folder, ids)
         path.unlink(missing_ok=True)
         path.with_name(path.name + ".unusable").unlink(missing_ok=True)
@@ -221,7 +230,7 @@ def run_candidates(
         handle, results = executor.wait(list(in_flight))
         done = in_flight.pop(handle)
         _write_results(store, results)
-        _drop_train_states(settings.train_state_dir, done)
+        _drop_train_states(settings.train_state_dir, done, results)
         if live is not None:
             live.finished(store, results)
     return stop

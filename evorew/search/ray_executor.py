@@ -3,7 +3,9 @@ returns its results (checkpoint bytes, metrics, encoded episodes); the driver al
 run store. A chunk whose worker or node is lost is run again with the same seeds
 (:class:`RayExecutor`). Needs the ``evorew[ray]`` extra (``ray[default]>=2.40,<3``).
 
-``address=""`` starts a private local Ray without the dashboard, bound to 127.0.0.1: on Linux
+``address=""`` starts a private local Ray without the dashboard, bound to 127.0.0.1, even where
+another Ray runs on the machine or ``ray start`` left its address behind (``ray.init(address=
+"local")``; a plain ``ray.init()`` would join that one, or fail on a stale address). On Linux
 Ray ignores ``_node_ip_address="127.0.0.1"`` and picks the outward interface unless
 ``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0`` (read when ray is imported; it makes Ray use the
 loopback address as on macOS/Windows). We set it when ray is not imported yet, and the
@@ -93,16 +95,13 @@ class RayExecutor:
             raise ValueError(f"retries must be >= 0, got {retries}")
         ray = _ray(loopback=not address)
         self._owns = not ray.is_initialized()
+        self._local = self._owns and not address  # a local Ray this executor started
+        self._num_cpus = num_cpus
         if self._owns:
             if address:
                 _join(ray, address)
             else:
-                ray.init(
-                    num_cpus=num_cpus,
-                    include_dashboard=False,
-                    log_to_driver=False,
-                    _node_ip_address="127.0.0.1",
-                )
+                self._start_local(ray)
         cpus = float(ray.cluster_resources().get("CPU", 1.0))
         self.max_in_flight = max_in_flight or max(1, int(cpus // max(cpus_per_task, 1e-9)))
         self.retries = retries
@@ -111,6 +110,16 @@ class RayExecutor:
         )
         self._backend = backend
         self._chunks: dict[_Chunk, Any] = {}  # handle -> the ref of its current attempt
+        self._given_up: dict[_Chunk, BaseException] = {}  # lost past its retries with the Ray
+
+    def _start_local(self, ray: Any) -> None:
+        ray.init(
+            address="local",
+            num_cpus=self._num_cpus,
+            include_dashboard=False,
+            log_to_driver=False,
+            _node_ip_address="127.0.0.1",
+        )
 
     def submit(self, jobs: list[CandidateJob], settings: ChunkSettings) -> Any:
         handle = _Chunk(jobs, settings)
@@ -122,6 +131,10 @@ class RayExecutor:
         more than ``retries`` times comes back as failed candidates."""
         ray = _ray()
         while True:
+            for handle in handles:
+                if handle in self._given_up:
+                    del self._chunks[handle]
+                    return handle, _lost(handle, self._given_up.pop(handle))
             by_ref = {self._chunks[h]: h for h in handles}
             ready, _ = ray.wait(list(by_ref), num_returns=1)
             handle = by_ref[ready[0]]
@@ -129,11 +142,34 @@ class RayExecutor:
                 results = ray.get(ready[0])
             except Exception as e:  # noqa: BLE001 - a lost task fails its candidates, not the run
                 if infrastructure_fault(ray, e) and handle.attempts <= self.retries:
-                    self._retry(handle, e)
+                    if self._local and local_ray_lost(ray, e):
+                        self._restart(e)
+                    else:
+                        self._retry(handle, e)
                     continue
                 results = _lost(handle, e)
             del self._chunks[handle]
             return handle, results
+
+    def _restart(self, error: BaseException) -> None:
+        """The local Ray this executor started is gone (its raylet killed: `ray stop` from
+        elsewhere, the OOM killer): start a new one and submit every chunk in flight again,
+        each counting an attempt; one past its retries comes back as failed."""
+        ray = _ray(loopback=True)
+        print(
+            f"evorew: the local Ray this run started was lost ({type(error).__name__}); "
+            f"starting a new one and running the {len(self._chunks)} chunk(s) in flight again "
+            "with the same seeds",
+            file=sys.stderr,
+        )
+        ray.shutdown()
+        self._start_local(ray)
+        for handle in list(self._chunks):
+            if handle.attempts > self.retries:
+                self._given_up[handle] = error
+                continue
+            handle.attempts += 1
+            self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
 
     def _retry(self, handle: _Chunk, error: BaseException) -> None:
         ids = ", ".join(j.candidate for j in handle.jobs)
@@ -147,9 +183,11 @@ class RayExecutor:
 
     def close(self) -> None:
         ray = _ray()
-        for ref in list(self._chunks.values()):
-            ray.cancel(ref, force=True)
+        for handle, ref in list(self._chunks.items()):
+            if handle not in self._given_up:
+                ray.cancel(ref, force=True)
         self._chunks.clear()
+        self._given_up.clear()
         if self._owns and ray.is_initialized():
             ray.shutdown()
 
@@ -179,6 +217,19 @@ def infrastructure_fault(ray: Any, error: BaseException) -> bool:
     ex = ray.exceptions
     lost = tuple(getattr(ex, name) for name in _FAULTS if hasattr(ex, name))
     return isinstance(error, lost) and not isinstance(error, ex.RayTaskError)
+
+
+def local_ray_lost(ray: Any, error: BaseException) -> bool:
+    """Whether ``error`` says this process's local Ray itself is gone (its raylet died), so
+    that a retry must start a new one: submitted to the dead one, it would fail at once."""
+    if isinstance(error, getattr(ray.exceptions, "LocalRayletDiedError", ())):
+        return True
+    node = getattr(getattr(ray, "_private", None), "worker", None)
+    node = getattr(node, "_global_node", None)  # private: the node ray.init started
+    try:
+        return any(kind == "raylet" for kind, _ in node.dead_processes())
+    except Exception:  # noqa: BLE001 - no node, or another Ray version: assume it lives
+        return False
 
 
 def _lost(handle: _Chunk, error: BaseException) -> list[CandidateResult]:

@@ -10,7 +10,7 @@ import os
 import time
 from pathlib import Path
 
-from evorew.search.backends import FakeBackend
+from evorew.search.backends import FakeBackend, train_state_path
 
 
 class KilledOnce(FakeBackend):
@@ -47,4 +47,29 @@ class FailsOnce(FakeBackend):
         if any(j.candidate == self.victim for j in jobs):
             if not (Path(self.marks) / "healed").exists():
                 raise FloatingPointError(f"non-finite loss in {self.victim}")
+        return super().train(jobs, settings, on_update)
+
+
+class KeepsState(FakeBackend):
+    """The fake backend keeping a training state as the PPO backend does, with a failure of
+    its own: every training call writes a file at its chunk's
+    :func:`~evorew.search.backends.train_state_path` before it trains, appends to
+    ``marks/found`` the candidates of a call that found its file already there (a retry that
+    would go on from the saved state), and raises when it trains any of ``victims``, until
+    ``marks/healed`` exists."""
+
+    def __init__(self, marks: str | os.PathLike, victims: tuple[str, ...]) -> None:
+        self.marks, self.victims = str(marks), tuple(victims)
+
+    def train(self, jobs, settings, on_update=None):
+        ids = [j.candidate for j in jobs]
+        if settings.train_state_dir:
+            path = train_state_path(settings.train_state_dir, ids)
+            if path.exists():
+                with open(Path(self.marks) / "found", "a") as f:
+                    f.write(" ".join(ids) + "\n")
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_bytes(b"state")
+        if set(ids) & set(self.victims) and not (Path(self.marks) / "healed").exists():
+            raise FloatingPointError(f"non-finite loss in {ids}")
         return super().train(jobs, settings, on_update)

@@ -19,7 +19,7 @@ from evorew.search.loop import resume, run_grid
 from evorew.search.repair import table_problem
 from evorew.search.store import RunStore
 
-from ._faulty import FailsOnce
+from ._faulty import FailsOnce, KeepsState
 from ._helpers import FAST, comparable, fast_config
 
 #: 3 x 3 grid, 2 seeds = 18 candidates, chunks of 4.
@@ -59,6 +59,37 @@ def test_resume_retry_failed_trains_the_failed_candidates_again(tmp_path, refere
     assert kept.set_index("candidate").at[VICTIM, "status"] == "failed"  # not without asking
     again = resume(run, LocalExecutor(backend), retry_failed=True).candidates()
     assert (again["status"] == "done").all()
+    pd.testing.assert_frame_equal(comparable(again), comparable(reference[0]))
+
+
+@pytest.mark.parametrize("whole", [True, False], ids=["whole chunk", "one member"])
+def test_a_failed_chunk_keeps_the_training_state_its_retry_needs(tmp_path, reference, whole):
+    """Stored chunks drop their training states. A chunk whose members all failed (as when
+    its Ray cluster is lost) keeps its own state and each member's, and ``resume
+    --retry-failed`` goes on from it, not from the start; a member that failed alone keeps
+    only its own."""
+    from evorew.search.backends import train_state_path
+
+    ids = list(
+        run_grid(fast_config(*GRID), tmp_path / "plan", LocalExecutor()).candidates()["candidate"]
+    )
+    start = ids.index(VICTIM) // 4 * 4
+    chunk = ids[start : start + 4]  # the victim's chunk in the plan (chunks of four)
+    victims = chunk if whole else [VICTIM]
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    backend, run = KeepsState(marks, tuple(victims)), tmp_path / "run"
+    first = run_grid(fast_config(*GRID), run, LocalExecutor(backend)).candidates()
+    assert list(first.loc[first["status"] == "failed", "candidate"]) == victims
+    kept = sorted(p.name for p in (run / "train_state").iterdir())
+    need = [victims, *([c] for c in victims)] if whole else [victims]
+    assert kept == sorted(train_state_path(run / "train_state", i).name for i in need)
+    (marks / "healed").touch()
+    again = resume(run, LocalExecutor(backend), retry_failed=True).candidates()
+    assert (again["status"] == "done").all()
+    assert not (run / "train_state").exists()  # dropped once every chunk is stored
+    retried = (marks / "found").read_text().splitlines()
+    assert retried[-1].split() == victims  # the retry found the state it needs
     pd.testing.assert_frame_equal(comparable(again), comparable(reference[0]))
 
 

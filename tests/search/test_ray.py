@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import signal
@@ -46,6 +47,43 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@contextlib.contextmanager
+def _own_head(command: list[str], env: dict, log: Path, timeout: float = 120.0):
+    """Run ``ray start --head --block`` in a process group and a temp dir of its own until the
+    block exits, then stop that head alone: SIGTERM to its group, which shuts its processes
+    down. Not `ray stop`, which stops every Ray on the machine, a user's running search
+    included; and not /tmp/ray, where `ray start` leaves its address for every later
+    `ray.init()` on the machine to join (a short path: Ray's socket paths must stay short)."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    temp = tempfile.mkdtemp(prefix="rh", dir="/tmp")
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [*command, f"--temp-dir={temp}"],
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    try:
+        deadline = time.monotonic() + timeout
+        while "block forever" not in log.read_text():
+            assert proc.poll() is None, f"ray start exited: {log.read_text()[-2000:]}"
+            assert time.monotonic() < deadline, f"the head did not start: {log.read_text()[-2000:]}"
+            time.sleep(0.2)
+        yield proc
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=30)
+        shutil.rmtree(temp, ignore_errors=True)
+
+
 @pytest.mark.slow
 def test_joining_a_running_head_with_its_token(tmp_path):
     """The paper_repro README's cluster steps on 127.0.0.1: a head started with `ray start`
@@ -67,9 +105,8 @@ def test_joining_a_running_head_with_its_token(tmp_path):
         "RAY_USAGE_STATS_ENABLED": "0",
     }
     head = [str(ray_bin), "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1"]
-    head += ["--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats"]
-    subprocess.run(head, env=env, check=True, capture_output=True, timeout=120)
-    try:
+    head += ["--num-cpus=2", "--include-dashboard=false", "--disable-usage-stats", "--block"]
+    with _own_head(head, env, tmp_path / "head.log"):
         grid = [str(evorew_bin), "grid", "--executor", "ray", "--address", f"127.0.0.1:{port}"]
         grid += ["--no-finish", "--set", "backend=fake", "--set", "grid_z=[-1.0,1.0]"]
         grid += ["--set", "seeds=[0]", "--set", "population=2"]
@@ -92,8 +129,6 @@ def test_joining_a_running_head_with_its_token(tmp_path):
         assert bad.returncode == 2
         assert "refused this driver's authentication token" in bad.stderr
         assert "ray get-auth-token" in bad.stderr
-    finally:
-        subprocess.run([str(ray_bin), "stop", "--force"], env=env, capture_output=True, timeout=120)
 
 
 VICTIM = "grid_t1_e1_s0"  # first of the second chunk of the small grid (chunks of 4)
