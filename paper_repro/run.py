@@ -234,6 +234,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     p.add_argument("--executor", choices=("local", "ray"), help="where chunks train")
     p.add_argument("--address", help="Ray cluster to join, e.g. HOST:6379 (with --executor ray)")
+    p.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="when resuming, train the failed policies again (a chunk lost with its worker "
+        "goes on from its saved training state); without it they stay failed",
+    )
     return p.parse_args(argv)
 
 
@@ -261,8 +267,11 @@ def main(argv: list[str] | None = None) -> int:
             kwargs = resume_kwargs(
                 run_dir, args.profile, args.overrides, args.executor, args.address
             )
+            kwargs["retry_failed"] = args.retry_failed
             config = None
         else:
+            if args.retry_failed:
+                raise ConfigError(f"--retry-failed resumes a run, and {run_dir} holds none")
             profile = args.profile or "smoke"
             config = build_config(profile, args.overrides, args.executor, args.address)
             kwargs = {}

@@ -162,6 +162,33 @@ def test_resume_may_move_a_run_onto_ray(tmp_path, capsys):
     assert (pd.read_parquet(out / "candidates.parquet")["status"] == "done").all()
 
 
+@pytest.mark.slow
+def test_failed_policies_are_trained_again_only_when_asked(tmp_path, capsys):
+    from evorew.search.store import RunStore
+
+    run = _module()
+    out = tmp_path / "run"
+    fake = ["backend=fake", "fake.steps=24", "population=1", "budget.max_trainings=2"]
+    assert run.main(["--out", str(out)] + [a for o in fake for a in ("--set", o)]) == 0
+    done = pd.read_parquet(out / "candidates.parquet")
+    lost = done.loc[done["status"] == "done", "candidate"].iloc[0]
+    reason = "ray task failed (submitted 3 times): LocalRayletDiedError"
+    RunStore.open(out).update_many({lost: {"status": "failed", "reason": reason}}, save_rows=True)
+    args = ["--out", str(out), "--set", "budget.max_trainings=0"]
+    assert run.main(args) == 0
+    table = pd.read_parquet(out / "candidates.parquet").set_index("candidate")
+    assert table.at[lost, "status"] == "failed"  # kept: it may fail for its own reasons
+    assert run.main([*args, "--retry-failed"]) == 0
+    again = pd.read_parquet(out / "candidates.parquet")
+    assert (again["status"] == "done").all()
+    pd.testing.assert_series_equal(
+        again.set_index("candidate").loc[lost, ["final_return", "poured_mean"]],
+        done.set_index("candidate").loc[lost, ["final_return", "poured_mean"]],
+    )  # the same seeds, the same policy
+    assert run.main(["--out", str(tmp_path / "new"), "--retry-failed"]) == 2
+    assert "--retry-failed resumes a run" in capsys.readouterr().err
+
+
 RESULTS = ROOT / "paper_repro" / "results"
 QUICK = RESULTS / "quick"
 #: The committed exports whose findings are recomputed here (each skipped until committed).
