@@ -238,7 +238,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--retry-failed",
         action="store_true",
         help="when resuming, train the failed policies again (a chunk lost with its worker "
-        "goes on from its saved training state); without it they stay failed",
+        "goes on from its saved training state, where it kept one); without it they stay "
+        "failed",
     )
     return p.parse_args(argv)
 

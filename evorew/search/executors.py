@@ -103,6 +103,8 @@ class CandidateResult:
       summary: table fields: train_env_steps, train_seconds, eval_seconds, final_return,
         poured_mean, spilled_mean, time_to_target_mean, eval_return_mean and, with
         ``noise_check``, sampled_poured_mean and sampled_return_mean.
+      lost: failed because its chunk was lost with its worker, node or cluster (not for a
+        reason of its own): its training state is kept for ``resume --retry-failed``.
     """
 
     candidate: str
@@ -113,6 +115,7 @@ class CandidateResult:
     episodes: tuple[bytes, ...] = ()
     features: pd.DataFrame | None = None
     summary: dict[str, Any] = dataclasses.field(default_factory=dict)
+    lost: bool = False
 
 
 def summarise_records(records: list[EpisodeRecord]) -> dict[str, float]:

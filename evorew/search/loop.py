@@ -155,16 +155,17 @@ def train_state_dir(store: RunStore, config: SearchConfig) -> Path | str:
 
 def _drop_train_states(folder: str, chunk: list[str], results: list[CandidateResult]) -> None:
     """Delete a stored chunk's training states: its own, and those of its members retrained
-    alone after it failed, except the states the retry of its failed members
-    (``resume --retry-failed``) will look for. That retry trains the failed members as one
-    chunk, so a chunk lost whole (its worker or its Ray cluster gone) keeps its own state, and
-    each failed member keeps its own (a chunk whose training raises retrains each member
-    alone). The retry then goes on from the last saved update instead of from the start; a
-    failure of the chunk's own repeats from there, to the same result."""
+    alone after it failed, except the states the retry of its lost members
+    (``resume --retry-failed``) will look for. A member is lost when its chunk was lost with
+    its worker or its Ray (:attr:`CandidateResult.lost`); the retry trains the lost members as
+    one chunk, so such a chunk keeps its own state and each lost member its own (a chunk whose
+    training raised retrains each member alone), and the retry goes on from the last saved
+    update instead of from the start. A member that failed for its own reasons (a NaN, a
+    diverged learner) keeps nothing: its retry, perhaps after a fix, trains from the start."""
     if not folder:
         return
-    failed = [c for c in chunk if c in {r.candidate for r in results if r.status != "done"}]
-    keep = {tuple(failed), *((c,) for c in failed)} if failed else set()
+    lost = [c for c in chunk if c in {r.candidate for r in results if r.lost}]
+    keep = {tuple(lost), *((c,) for c in lost)} if lost else set()
     for ids in [chunk, *([c] for c in chunk)]:
         if tuple(ids) in keep:
             continue

@@ -16,6 +16,7 @@ cluster, whose workers must have evorew installed.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from typing import Any
@@ -23,6 +24,8 @@ from typing import Any
 from evorew.search.executors import CandidateJob, CandidateResult, ChunkSettings, run_chunk
 
 _LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+#: Seconds between checks that a local Ray this executor started still lives, while it waits.
+POLL_S = 5.0
 
 
 def _ray(loopback: bool = False) -> Any:
@@ -68,9 +71,17 @@ class RayExecutor:
     A chunk lost to an infrastructure fault (:func:`infrastructure_fault`: its worker killed or
     out of memory, its node lost) is submitted again with the same jobs, so the same seeds, up
     to ``retries`` times; each retry is reported on stderr, and a chunk lost more often comes
-    back as failed candidates. The driver retries rather than Ray (``max_retries=0``) so that
-    each retry is reported and counted. A candidate that fails for its own reasons comes back
-    from :func:`~evorew.search.executors.run_chunk` as a failed result and is not retried.
+    back as failed candidates marked ``lost`` (their training states are kept for ``resume
+    --retry-failed``). The driver retries rather than Ray (``max_retries=0``) so that each
+    retry is reported and counted. A candidate that fails for its own reasons comes back from
+    :func:`~evorew.search.executors.run_chunk` as a failed result and is not retried.
+
+    A local Ray this executor started can itself be lost under it (`ray stop` from another
+    shell, the OOM killer taking its raylet or GCS): :func:`local_ray_lost` checks after every
+    error and every :data:`POLL_S` seconds of waiting. Then it starts a new one and submits
+    every chunk in flight again, each counting an attempt; a chunk past its retries comes back
+    as lost. The check must be prompt: Ray ends a driver whose GCS stays unreachable for a
+    minute.
 
     Args:
       address: cluster to join; "" starts a local Ray on 127.0.0.1.
@@ -136,40 +147,24 @@ class RayExecutor:
                     del self._chunks[handle]
                     return handle, _lost(handle, self._given_up.pop(handle))
             by_ref = {self._chunks[h]: h for h in handles}
-            ready, _ = ray.wait(list(by_ref), num_returns=1)
+            ready, _ = ray.wait(list(by_ref), num_returns=1, timeout=POLL_S)
+            if not ready:
+                if self._local and local_ray_lost(ray):
+                    self._restart(LocalRayLostError("its raylet or GCS process has exited"))
+                continue
             handle = by_ref[ready[0]]
             try:
                 results = ray.get(ready[0])
             except Exception as e:  # noqa: BLE001 - a lost task fails its candidates, not the run
-                if infrastructure_fault(ray, e) and handle.attempts <= self.retries:
-                    if self._local and local_ray_lost(ray, e):
-                        self._restart(e)
-                    else:
-                        self._retry(handle, e)
+                if self._local and local_ray_lost(ray, e):
+                    self._restart(e)
                     continue
-                results = _lost(handle, e)
+                if infrastructure_fault(ray, e) and handle.attempts <= self.retries:
+                    self._retry(handle, e)
+                    continue
+                results = _lost(handle, e) if infrastructure_fault(ray, e) else _failed(handle, e)
             del self._chunks[handle]
             return handle, results
-
-    def _restart(self, error: BaseException) -> None:
-        """The local Ray this executor started is gone (its raylet killed: `ray stop` from
-        elsewhere, the OOM killer): start a new one and submit every chunk in flight again,
-        each counting an attempt; one past its retries comes back as failed."""
-        ray = _ray(loopback=True)
-        print(
-            f"evorew: the local Ray this run started was lost ({type(error).__name__}); "
-            f"starting a new one and running the {len(self._chunks)} chunk(s) in flight again "
-            "with the same seeds",
-            file=sys.stderr,
-        )
-        ray.shutdown()
-        self._start_local(ray)
-        for handle in list(self._chunks):
-            if handle.attempts > self.retries:
-                self._given_up[handle] = error
-                continue
-            handle.attempts += 1
-            self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
 
     def _retry(self, handle: _Chunk, error: BaseException) -> None:
         ids = ", ".join(j.candidate for j in handle.jobs)
@@ -181,11 +176,36 @@ class RayExecutor:
         handle.attempts += 1
         self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
 
+    def _restart(self, error: BaseException) -> None:
+        """The local Ray this executor started is gone: start a new one and submit every chunk
+        in flight again, each counting an attempt; one past its retries is given up (the
+        next :meth:`wait` returns it as lost)."""
+        ray = _ray(loopback=True)
+        again = [h for h in self._chunks if h not in self._given_up]
+        for handle in again:
+            if handle.attempts > self.retries:
+                self._given_up[handle] = error
+        again = [h for h in again if h not in self._given_up]
+        print(
+            f"evorew: the local Ray this run started was lost ({type(error).__name__}); "
+            f"starting a new one and running the {len(again)} chunk(s) in flight again with "
+            f"the same seeds ({len(self._chunks) - len(again)} past their retries)",
+            file=sys.stderr,
+        )
+        with contextlib.suppress(Exception):  # a dead Ray may not shut down cleanly
+            ray.shutdown()
+        self._start_local(ray)
+        for handle in again:
+            handle.attempts += 1
+            self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
+
     def close(self) -> None:
         ray = _ray()
-        for handle, ref in list(self._chunks.items()):
-            if handle not in self._given_up:
-                ray.cancel(ref, force=True)
+        if ray.is_initialized():
+            for handle, ref in list(self._chunks.items()):
+                if handle not in self._given_up:
+                    with contextlib.suppress(Exception):  # e.g. a Ray lost meanwhile
+                        ray.cancel(ref, force=True)
         self._chunks.clear()
         self._given_up.clear()
         if self._owns and ray.is_initialized():
@@ -219,22 +239,34 @@ def infrastructure_fault(ray: Any, error: BaseException) -> bool:
     return isinstance(error, lost) and not isinstance(error, ex.RayTaskError)
 
 
-def local_ray_lost(ray: Any, error: BaseException) -> bool:
-    """Whether ``error`` says this process's local Ray itself is gone (its raylet died), so
-    that a retry must start a new one: submitted to the dead one, it would fail at once."""
-    if isinstance(error, getattr(ray.exceptions, "LocalRayletDiedError", ())):
+class LocalRayLostError(RuntimeError):
+    """The local Ray an executor started has lost its raylet or GCS process."""
+
+
+def local_ray_lost(ray: Any, error: BaseException | None = None) -> bool:
+    """Whether this process's local Ray itself is gone (``error`` says its raylet died, or its
+    raylet or GCS process has exited), so that a retry must start a new one: submitted to the
+    dead one, it would fail at once."""
+    if error is not None and isinstance(error, getattr(ray.exceptions, "LocalRayletDiedError", ())):
         return True
     node = getattr(getattr(ray, "_private", None), "worker", None)
     node = getattr(node, "_global_node", None)  # private: the node ray.init started
     try:
-        return any(kind == "raylet" for kind, _ in node.dead_processes())
+        return any(kind in ("raylet", "gcs_server") for kind, _ in node.dead_processes())
     except Exception:  # noqa: BLE001 - no node, or another Ray version: assume it lives
         return False
 
 
 def _lost(handle: _Chunk, error: BaseException) -> list[CandidateResult]:
+    """The chunk's candidates, failed because it was lost with its worker or its Ray."""
     tries = f" (submitted {handle.attempts} times)" if handle.attempts > 1 else ""
     reason = f"ray task failed{tries}: {type(error).__name__}: {str(error)[:300]}"
+    return [CandidateResult(j.candidate, "failed", reason, lost=True) for j in handle.jobs]
+
+
+def _failed(handle: _Chunk, error: BaseException) -> list[CandidateResult]:
+    """The chunk's candidates, failed because its task raised (not a loss: not retried)."""
+    reason = f"ray task failed: {type(error).__name__}: {str(error)[:300]}"
     return [CandidateResult(j.candidate, "failed", reason) for j in handle.jobs]
 
 

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from evorew.search.backends import FakeBackend, train_state_path
+from evorew.search.executors import CandidateResult, LocalExecutor
 
 
 class KilledOnce(FakeBackend):
@@ -73,3 +74,25 @@ class KeepsState(FakeBackend):
         if set(ids) & set(self.victims) and not (Path(self.marks) / "healed").exists():
             raise FloatingPointError(f"non-finite loss in {ids}")
         return super().train(jobs, settings, on_update)
+
+
+class LosesChunkOnce(LocalExecutor):
+    """The local executor, but a chunk holding any of ``victims`` is lost (as with its Ray
+    worker killed after it saved its training state) until ``marks/healed`` exists: it writes
+    the chunk's state file and returns its candidates failed and ``lost``."""
+
+    def __init__(self, backend, marks: str | os.PathLike, victims: tuple[str, ...]) -> None:
+        super().__init__(backend)
+        self.marks, self.victims = Path(marks), tuple(victims)
+
+    def wait(self, handles):
+        handle, jobs, settings = self._queue[0]
+        ids = [j.candidate for j in jobs]
+        if not set(ids) & set(self.victims) or (self.marks / "healed").exists():
+            return super().wait(handles)
+        self._queue.popleft()
+        path = train_state_path(settings.train_state_dir, ids)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(b"state")
+        why = "ray task failed: WorkerCrashedError: the worker died (simulated)"
+        return handle, [CandidateResult(c, "failed", why, lost=True) for c in ids]

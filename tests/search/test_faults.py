@@ -19,7 +19,7 @@ from evorew.search.loop import resume, run_grid
 from evorew.search.repair import table_problem
 from evorew.search.store import RunStore
 
-from ._faulty import FailsOnce, KeepsState
+from ._faulty import FailsOnce, KeepsState, LosesChunkOnce
 from ._helpers import FAST, comparable, fast_config
 
 #: 3 x 3 grid, 2 seeds = 18 candidates, chunks of 4.
@@ -62,34 +62,48 @@ def test_resume_retry_failed_trains_the_failed_candidates_again(tmp_path, refere
     pd.testing.assert_frame_equal(comparable(again), comparable(reference[0]))
 
 
-@pytest.mark.parametrize("whole", [True, False], ids=["whole chunk", "one member"])
-def test_a_failed_chunk_keeps_the_training_state_its_retry_needs(tmp_path, reference, whole):
-    """Stored chunks drop their training states. A chunk whose members all failed (as when
-    its Ray cluster is lost) keeps its own state and each member's, and ``resume
-    --retry-failed`` goes on from it, not from the start; a member that failed alone keeps
-    only its own."""
+def _victims_chunk(tmp_path) -> list[str]:
+    """The victim's chunk in the plan (chunks of four, in table order)."""
+    ids = list(run_grid(fast_config(*GRID), tmp_path / "plan").candidates()["candidate"])
+    start = ids.index(VICTIM) // 4 * 4
+    return ids[start : start + 4]
+
+
+def test_a_lost_chunk_keeps_its_training_state_and_its_retry_goes_on_from_it(tmp_path, reference):
+    """A chunk lost with its worker (after it saved its state) keeps the state; ``resume
+    --retry-failed`` trains the chunk from it, not from the start, to the uninterrupted table,
+    and every state is gone once every chunk is stored."""
     from evorew.search.backends import train_state_path
 
-    ids = list(
-        run_grid(fast_config(*GRID), tmp_path / "plan", LocalExecutor()).candidates()["candidate"]
-    )
-    start = ids.index(VICTIM) // 4 * 4
-    chunk = ids[start : start + 4]  # the victim's chunk in the plan (chunks of four)
-    victims = chunk if whole else [VICTIM]
-    marks = tmp_path / "marks"
+    chunk, marks, run = _victims_chunk(tmp_path), tmp_path / "marks", tmp_path / "run"
     marks.mkdir()
-    backend, run = KeepsState(marks, tuple(victims)), tmp_path / "run"
-    first = run_grid(fast_config(*GRID), run, LocalExecutor(backend)).candidates()
-    assert list(first.loc[first["status"] == "failed", "candidate"]) == victims
-    kept = sorted(p.name for p in (run / "train_state").iterdir())
-    need = [victims, *([c] for c in victims)] if whole else [victims]
-    assert kept == sorted(train_state_path(run / "train_state", i).name for i in need)
+    backend = KeepsState(marks, ())
+    first = run_grid(fast_config(*GRID), run, LosesChunkOnce(backend, marks, (VICTIM,)))
+    table = first.candidates()
+    assert list(table.loc[table["status"] == "failed", "candidate"]) == chunk
+    kept = [p.name for p in (run / "train_state").iterdir()]
+    assert kept == [train_state_path(run / "train_state", chunk).name]  # the others dropped
     (marks / "healed").touch()
     again = resume(run, LocalExecutor(backend), retry_failed=True).candidates()
     assert (again["status"] == "done").all()
-    assert not (run / "train_state").exists()  # dropped once every chunk is stored
-    retried = (marks / "found").read_text().splitlines()
-    assert retried[-1].split() == victims  # the retry found the state it needs
+    assert (marks / "found").read_text().split() == chunk  # the retry found its state
+    assert not (run / "train_state").exists()
+    pd.testing.assert_frame_equal(comparable(again), comparable(reference[0]))
+
+
+def test_a_chunk_that_fails_for_its_own_reasons_keeps_no_training_state(tmp_path, reference):
+    """A member whose training raises (a NaN) fails on its own: its retry, perhaps after a fix,
+    trains from the start, so no state of it is kept."""
+    marks, run = tmp_path / "marks", tmp_path / "run"
+    marks.mkdir()
+    backend = KeepsState(marks, (VICTIM,))
+    first = run_grid(fast_config(*GRID), run, LocalExecutor(backend)).candidates()
+    assert list(first.loc[first["status"] == "failed", "candidate"]) == [VICTIM]
+    assert not (run / "train_state").exists()
+    (marks / "healed").touch()
+    again = resume(run, LocalExecutor(backend), retry_failed=True).candidates()
+    assert (again["status"] == "done").all()
+    assert not (marks / "found").exists()  # nothing to go on from: trained from the start
     pd.testing.assert_frame_equal(comparable(again), comparable(reference[0]))
 
 

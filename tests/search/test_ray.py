@@ -50,10 +50,11 @@ def _free_port() -> int:
 @contextlib.contextmanager
 def _own_head(command: list[str], env: dict, log: Path, timeout: float = 120.0):
     """Run ``ray start --head --block`` in a process group and a temp dir of its own until the
-    block exits, then stop that head alone: SIGTERM to its group, which shuts its processes
-    down. Not `ray stop`, which stops every Ray on the machine, a user's running search
-    included; and not /tmp/ray, where `ray start` leaves its address for every later
-    `ray.init()` on the machine to join (a short path: Ray's socket paths must stay short)."""
+    block exits, then stop that head alone: SIGTERM to its group, on which `ray start` shuts
+    its processes down (workers that Ray put in groups of their own exit with their raylet).
+    Not `ray stop`, which stops every Ray on the machine, a user's running search included;
+    and not /tmp/ray, where `ray start` leaves its address for every later `ray.init()` on
+    the machine to join (a short path: Ray's socket paths must stay short)."""
     import shutil
     import subprocess
     import tempfile
@@ -75,12 +76,15 @@ def _own_head(command: list[str], env: dict, log: Path, timeout: float = 120.0):
             time.sleep(0.2)
         yield proc
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
+        with contextlib.suppress(ProcessLookupError):  # the group may be gone already
+            os.killpg(proc.pid, signal.SIGTERM)
         try:
             proc.wait(timeout=60)
         except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=30)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                proc.wait(timeout=30)
         shutil.rmtree(temp, ignore_errors=True)
 
 
@@ -140,7 +144,13 @@ def local_ray():
     from evorew.search.ray_executor import _ray
 
     ray = _ray(loopback=True)
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, _node_ip_address="127.0.0.1")
+    ray.init(
+        address="local",  # never another Ray on the machine (RAY_ADDRESS, a `ray start` head)
+        num_cpus=2,
+        include_dashboard=False,
+        log_to_driver=False,
+        _node_ip_address="127.0.0.1",
+    )
     yield ray
     ray.shutdown()
 

@@ -44,33 +44,62 @@ def _kill_the_local_ray(marks: Path, timeout: float = 120.0) -> None:
         os.kill(pid, signal.SIGKILL)
 
 
+def _run_with_a_lost_ray(cfg, run: Path, marks: Path) -> pd.DataFrame:
+    from evorew.search.ray_executor import RayExecutor
+
+    marks.mkdir()
+    killer = threading.Thread(target=_kill_the_local_ray, args=(marks,), daemon=True)
+    killer.start()
+    ex = RayExecutor(num_cpus=2, backend=KilledOnce(marks, VICTIM), retries=cfg.fault_retries)
+    try:
+        table = run_grid(cfg, run, executor=ex).candidates()
+    finally:
+        ex.close()
+    killer.join(timeout=5)
+    assert (marks / "killed").exists(), "the local Ray was never killed"
+    return table
+
+
 @pytest.mark.slow
 def test_a_lost_local_ray_is_started_again_and_the_run_ends_as_if_uninterrupted(
     tmp_path, small_grid, capfd
 ):
     import ray
 
-    from evorew.search.ray_executor import RayExecutor
-
     assert not ray.is_initialized()
     reference = run_grid(small_grid, tmp_path / "local").candidates()
-    marks = tmp_path / "marks"
-    marks.mkdir()
-    killer = threading.Thread(target=_kill_the_local_ray, args=(marks,), daemon=True)
-    killer.start()
     cfg = dataclasses.replace(small_grid, executor="ray")
-    ex = RayExecutor(num_cpus=2, backend=KilledOnce(marks, VICTIM), retries=cfg.fault_retries)
-    try:
-        table = run_grid(cfg, tmp_path / "ray", executor=ex).candidates()
-    finally:
-        ex.close()
-    killer.join(timeout=5)
-    assert (marks / "killed").exists(), "the local Ray was never killed"
+    table = _run_with_a_lost_ray(cfg, tmp_path / "ray", tmp_path / "marks")
     assert not ray.is_initialized()  # the executor shut down the Ray it started again
     assert (table["status"] == "done").all()
     pd.testing.assert_frame_equal(comparable(table), comparable(reference))
     err = capfd.readouterr().err
     assert err.count("the local Ray this run started was lost") == 1
-    assert "starting a new one and running the" in err
-    calls = (marks / "calls").read_text().split()
+    assert "starting a new one and running the" in err and "chunk(s) in flight again" in err
+    calls = (tmp_path / "marks" / "calls").read_text().split()
     assert calls.count(VICTIM) == 2  # killed with its Ray, then run again on the new one
+
+
+@pytest.mark.slow
+def test_without_retries_a_lost_local_ray_fails_the_chunks_in_flight_and_the_rest_train(
+    tmp_path, small_grid, capfd
+):
+    from evorew.search.cli import main
+    from evorew.search.store import RunStore
+
+    reference = run_grid(small_grid, tmp_path / "local").candidates()
+    cfg = dataclasses.replace(small_grid, executor="ray", fault_retries=0)
+    run = tmp_path / "ray"
+    table = _run_with_a_lost_ray(cfg, run, tmp_path / "marks")
+    failed = table[table["status"] == "failed"]
+    assert VICTIM in set(failed["candidate"]) and len(failed) in (
+        4,
+        6,
+        8,
+    )  # the chunks in flight, no retry
+    assert failed["reason"].str.startswith("ray task failed: ").all()
+    assert (table["status"] == "done").sum() == len(table) - len(failed)  # the rest trained
+    assert "running the 0 chunk(s) in flight again" in capfd.readouterr().err
+    assert main(["resume", str(run), "--retry-failed", "--no-finish", "--executor", "local"]) == 0
+    resumed = RunStore.open(run).candidates()
+    pd.testing.assert_frame_equal(comparable(resumed), comparable(reference))
