@@ -177,6 +177,8 @@ def export(run: Path, out: Path, command: str | None, wall_s: float | None) -> d
     episodes.to_csv(out / "episodes.csv", index=False)
     report = run / "report"
     (out / "figures").mkdir(exist_ok=True)
+    for stale in (out / "figures").glob("*.png"):  # an earlier export's (other labels, tiles)
+        stale.unlink()
     md = (report / "report.md").read_text()
     for png in sorted((report / "figures").glob("*.png")):
         shutil.copyfile(png, out / "figures" / png.name)

@@ -339,7 +339,11 @@ def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
         "--set budget.max_trainings=0"
     )
     assert all(s["wall_s"] > 0 and "search" in s["phases_s"] for s in recorded)
+    stale = tmp_path / "export" / "figures" / "skill_an_earlier_runs_label.png"
+    stale.parent.mkdir(parents=True)
+    stale.write_bytes(b"an earlier export's panel")
     f = export.export(out, tmp_path / "export", None, None)
+    assert not stale.exists()  # re-exporting over a folder keeps nothing of the old export
     assert f["provenance"]["slices"] == recorded
     assert f["provenance"]["wall_s"] == pytest.approx(sum(s["wall_s"] for s in recorded))
     readme = (tmp_path / "export" / "README.md").read_text()
