@@ -146,7 +146,7 @@ def test_the_learnt_grid_is_named_as_the_rubric_says(grid):
     pol = policy_labels(out).set_index("candidate")
     rate = feats[~feats["still_pouring"]].groupby("candidate")["original_task"].mean()
     for cid, row in pol.iterrows():
-        if row["label"] in naming.ORIGINAL:
+        if naming.label_class(row["label"]) == "original":  # a pour, dosed or not
             assert rate[cid] >= 0.5, (cid, row["label_explanation"])
         elif cid in rate:
             assert rate[cid] <= 0.5, (cid, row["label_explanation"])
