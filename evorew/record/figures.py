@@ -118,7 +118,9 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
     ``label_class``. A grid point with one candidate shows it at the point, annotated with its
     ``label`` (the skill name); one with several (its seeds) shows each as a small marker on a
     ring around the point, in seed order clockwise from the top, and is annotated with the
-    majority label and its votes ("base pour 2/3", see :mod:`evorew.record.paper`)."""
+    majority label and its votes ("base pour 2/3", see :mod:`evorew.record.paper`). A time
+    weight that spans a decade or more (the default grid's log-scale mutation: 1 to 100 s) is
+    drawn on a log axis with a tick at each of its values, so that its rows do not crowd."""
     from evorew.record.paper import _majority
 
     for col in ("w_e", "w_t"):
@@ -133,6 +135,8 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
     labels = df["label"].fillna("").astype(str) if "label" in df else df.get("candidate")
     labels = labels if labels is not None else pd.Series([""] * len(df))
     we, wt = df["w_e"].to_numpy(float), df["w_t"].to_numpy(float)
+    log_t = bool(len(wt) and (wt > 0).all() and wt.max() >= 10 * wt.min())
+    ty = np.log10(wt) if log_t else wt  # w_t on the axis's own scale (rings are round there)
     x, y = we.copy(), wt.copy()
     key = pd.Series(list(zip(np.round(wt, 6), np.round(we, 6), strict=True)))
     order = df["seed"] if "seed" in df else pd.Series(range(len(df)))
@@ -140,10 +144,11 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
     for _, idx in key.groupby(key, sort=False).groups.items():
         idx = sorted(idx, key=lambda i: (order[i], i))
         n = len(idx)
-        rx, ry = _ring_radius(we, n), _ring_radius(wt, n)
+        rx, ry = _ring_radius(we, n), _ring_radius(ty, n)
         for k, i in enumerate(idx):
             angle = np.pi / 2 - 2 * np.pi * k / max(n, 1)
-            x[i], y[i] = we[i] + rx * np.cos(angle), wt[i] + ry * np.sin(angle)
+            x[i], yi = we[i] + rx * np.cos(angle), ty[i] + ry * np.sin(angle)
+            y[i] = 10.0**yi if log_t else yi
         i0 = idx[0]
         if n == 1:
             notes.append((we[i0], wt[i0], str(labels[i0])))
@@ -182,7 +187,12 @@ def weight_skill_map_figure(candidates: pd.DataFrame) -> Figure:
             va="top" if several else "baseline",
         )
     ax.set_xlabel("effort weight $w_e$")
-    ax.set_ylabel("time weight $w_t$ [s]")
+    ax.set_ylabel("time weight $w_t$ [s]" + (" (log scale)" if log_t else ""))
+    if log_t:
+        ax.set_yscale("log")
+        ticks = np.unique(np.round(wt, 6))
+        ax.set_yticks(ticks, [f"{v:.3g}" for v in ticks])
+        ax.minorticks_off()
     ax.set_title("reward weights -> skills" + (" (one marker per seed)" if several else ""))
     ax.margins(0.15)
     ax.grid(alpha=0.3)

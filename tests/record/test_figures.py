@@ -72,6 +72,25 @@ def test_weight_skill_map_points_colours_labels(tmp_path):
         figures.weight_skill_map_figure(df.drop(columns="w_e"))
 
 
+def test_weight_skill_map_draws_a_log_spaced_time_weight_on_a_log_axis():
+    """The default grid's w_t (1 to 100 s, log-scale mutation) on a linear axis crowds its
+    three lowest rows into a tenth of the height; on a log axis each row has a tick."""
+    wts = [1.0, 10**0.5, 10.0, 10**1.5, 100.0]
+    df = pd.DataFrame([dict(w_t=wt, w_e=we, label="base pour", label_class="original")
+                       for wt in wts for we in (0.0, 0.5, 1.0)])  # fmt: skip
+    ax = figures.weight_skill_map_figure(df).axes[0]
+    assert ax.get_yscale() == "log" and "log scale" in ax.get_ylabel()
+    np.testing.assert_allclose(ax.get_yticks(), wts, rtol=1e-6)
+    assert [t.get_text() for t in ax.get_yticklabels()] == ["1", "3.16", "10", "31.6", "100"]
+    np.testing.assert_allclose(sorted(ax.collections[0].get_offsets()[:, 1]), sorted(df["w_t"]))
+    seeds = pd.concat([df.assign(seed=0), df.assign(seed=1)])  # two seeds: rings round in log
+    ys = figures.weight_skill_map_figure(seeds).axes[0].collections[0].get_offsets()[:, 1]
+    ratio = np.asarray(ys) / np.tile(seeds["w_t"].to_numpy(), 1)
+    assert (ratio > 1).sum() == len(df) and (ratio < 1).sum() == len(df)  # above, then below
+    linear = figures.weight_skill_map_figure(df.assign(w_t=df["w_t"] / 20 + 2)).axes[0]
+    assert linear.get_yscale() == "linear"  # 2 to 7 s: a linear axis
+
+
 @pytest.mark.parametrize("with_storyboard", [False, True])
 def test_skill_figure(tmp_path, with_storyboard):
     rec = make_record(T=80, P=8)
