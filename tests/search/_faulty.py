@@ -96,3 +96,26 @@ class LosesChunkOnce(LocalExecutor):
         path.write_bytes(b"state")
         why = "ray task failed: WorkerCrashedError: the worker died (simulated)"
         return handle, [CandidateResult(c, "failed", why, lost=True) for c in ids]
+
+
+def run_with_a_kill(config, run: Path, marks: Path, kill, victim: str, retries: int):
+    """Run ``config``'s grid to its table on a :class:`~evorew.search.ray_executor.RayExecutor`
+    whose backend (:class:`KilledOnce`) waits to be killed while it trains ``victim``, with
+    ``kill(marks)`` beside it in a thread (it kills once ``marks/pid`` names the worker, and
+    touches ``marks/killed``); fails if the kill never came."""
+    import threading
+
+    from evorew.search.loop import run_grid
+    from evorew.search.ray_executor import RayExecutor
+
+    marks.mkdir()
+    killer = threading.Thread(target=kill, args=(marks,), daemon=True)
+    killer.start()
+    ex = RayExecutor(backend=KilledOnce(marks, victim), retries=retries)
+    try:
+        table = run_grid(config, run, executor=ex).candidates()
+    finally:
+        ex.close()
+    killer.join(timeout=5)
+    assert (marks / "killed").exists(), f"{kill.__name__} never killed"
+    return table

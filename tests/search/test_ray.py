@@ -6,7 +6,6 @@ import contextlib
 import dataclasses
 import os
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -17,7 +16,7 @@ from evorew.search.cli import main
 from evorew.search.loop import run_grid
 from evorew.search.store import RunStore
 
-from ._faulty import KilledOnce
+from ._faulty import run_with_a_kill
 from ._helpers import comparable
 
 pytest.importorskip("ray")
@@ -167,19 +166,7 @@ def _kill_the_worker_that_trains(marks: Path, timeout: float = 120.0) -> None:
 
 
 def _run_with_a_kill(config, run: Path, marks: Path, retries: int) -> pd.DataFrame:
-    from evorew.search.ray_executor import RayExecutor
-
-    marks.mkdir()
-    killer = threading.Thread(target=_kill_the_worker_that_trains, args=(marks,), daemon=True)
-    killer.start()
-    ex = RayExecutor(backend=KilledOnce(marks, VICTIM), retries=retries)
-    try:
-        table = run_grid(config, run, executor=ex).candidates()
-    finally:
-        ex.close()
-    killer.join(timeout=5)
-    assert (marks / "killed").exists(), "the victim's worker was never killed"
-    return table
+    return run_with_a_kill(config, run, marks, _kill_the_worker_that_trains, VICTIM, retries)
 
 
 @pytest.mark.slow

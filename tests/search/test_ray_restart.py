@@ -9,7 +9,6 @@ from __future__ import annotations
 import dataclasses
 import os
 import signal
-import threading
 import time
 from pathlib import Path
 
@@ -18,7 +17,7 @@ import pytest
 
 from evorew.search.loop import run_grid
 
-from ._faulty import KilledOnce
+from ._faulty import run_with_a_kill
 from ._helpers import comparable
 
 pytest.importorskip("ray")
@@ -45,19 +44,7 @@ def _kill_the_local_ray(marks: Path, timeout: float = 120.0) -> None:
 
 
 def _run_with_a_lost_ray(cfg, run: Path, marks: Path) -> pd.DataFrame:
-    from evorew.search.ray_executor import RayExecutor
-
-    marks.mkdir()
-    killer = threading.Thread(target=_kill_the_local_ray, args=(marks,), daemon=True)
-    killer.start()
-    ex = RayExecutor(num_cpus=2, backend=KilledOnce(marks, VICTIM), retries=cfg.fault_retries)
-    try:
-        table = run_grid(cfg, run, executor=ex).candidates()
-    finally:
-        ex.close()
-    killer.join(timeout=5)
-    assert (marks / "killed").exists(), "the local Ray was never killed"
-    return table
+    return run_with_a_kill(cfg, run, marks, _kill_the_local_ray, VICTIM, cfg.fault_retries)
 
 
 @pytest.mark.slow
