@@ -125,13 +125,17 @@ def _measured(source: Path) -> pd.DataFrame:
     raise ValueError(f"{source} holds neither candidates.parquet nor candidates.csv")
 
 
-def estimate(config: SearchConfig, source: Path) -> dict:
+def estimate(config: SearchConfig, source: Path, concurrent: int | None = None) -> dict:
     """The wall time ``config`` would take on the machine that made ``source``, projected
     from its finished candidates: training seconds per member env step (the lockstep share,
-    ``train_seconds / train_env_steps``) and evaluation seconds per episode, times the
-    config's policies, env steps and episodes. Labelling, recordings and the report (seconds
-    to minutes) are not in it; the source's population should be the config's, since lockstep
-    members share the machine."""
+    ``train_seconds / train_env_steps``) and evaluation seconds per episode give a chunk's
+    time; the chunks run in waves of ``concurrent`` at once (:func:`chunks_at_once` when not
+    given). The per-step cost is the source's average: a chunk beside another on the same
+    cores is slower than one alone (the quick result of 2026-12-25: 73 min alone, 83 min two
+    at once), so project with the concurrency the source ran at. ``total_s`` is the sum over
+    the chunks, one after another at that cost. Labelling, recordings and the report (seconds
+    to minutes) are not in it; the source's population should be the config's chunk, since
+    lockstep members share the machine."""
     from evorew.search.plan import plan_grid
 
     cands = _measured(source)
@@ -145,6 +149,12 @@ def estimate(config: SearchConfig, source: Path) -> dict:
     policies = len(plan_grid(config)[0])
     train_s = policies * config.ppo.total_env_steps * train_per_step
     eval_s = policies * config.eval_episodes * eval_per_episode
+    at_once = chunks_at_once(config) if concurrent is None else concurrent
+    if at_once < 1:
+        raise ValueError(f"chunks at once must be >= 1, got {at_once}")
+    chunks = -(-policies // config.chunk)
+    waves = -(-chunks // at_once)
+    chunk_s = (train_s + eval_s) / policies * min(config.chunk, policies)
     return {
         "source": str(source),
         "task_differs": _task_differs(source, config),
@@ -157,7 +167,23 @@ def estimate(config: SearchConfig, source: Path) -> dict:
         "train_s": train_s,
         "eval_s": eval_s,
         "total_s": train_s + eval_s,
+        "chunks": chunks,
+        "chunks_at_once": at_once,
+        "waves": waves,
+        "chunk_s": chunk_s,
+        "wall_s": waves * chunk_s,
     }
+
+
+def chunks_at_once(config: SearchConfig) -> int:
+    """How many chunks ``config`` trains at once on this machine: one with the local executor;
+    with a locally started Ray, as many as its CPUs fit (``ray_num_cpus //
+    ray_cpus_per_task``, at most ``max_in_flight``), as :class:`~evorew.search.ray_executor.
+    RayExecutor` submits them. A cluster's size is not known here: one, unless told."""
+    if config.executor != "ray" or config.address:
+        return 1
+    fits = max(1, int(config.ray_num_cpus // max(config.ray_cpus_per_task, 1e-9)))
+    return min(fits, config.max_in_flight) if config.max_in_flight else fits
 
 
 def _episodes_per_policy(source: Path, done: pd.DataFrame) -> float:
@@ -200,8 +226,11 @@ def estimate_text(e: dict) -> str:
         f"steps, {e['eval_s_per_episode']:.2f} s per evaluation episode\n"
         f"{e['policies']} policies x {e['env_steps_per_policy']:,} env steps: training "
         f"{e['train_s'] / 3600:.2f} h; x {e['eval_episodes']} episodes: evaluation "
-        f"{e['eval_s'] / 3600:.2f} h; total {e['total_s'] / 3600:.2f} h on that machine "
-        "(labels, recordings and the report not included)" + warn
+        f"{e['eval_s'] / 3600:.2f} h; {e['total_s'] / 3600:.2f} h of chunks, one after "
+        f"another\n{e['chunks']} chunks of {e['chunk_s'] / 60:.0f} min, {e['chunks_at_once']} "
+        f"at once ({e['waves']} waves): {e['wall_s'] / 3600:.2f} h wall time on that machine "
+        "(labels, recordings and the report not included; --concurrent N, or --executor ray, "
+        "for chunks side by side)" + warn
     )
 
 
@@ -232,6 +261,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         metavar="KEY=VALUE",
         help="override a config key, e.g. --set ppo.total_env_steps=2048 (repeatable)",
     )
+    p.add_argument(
+        "--concurrent",
+        type=int,
+        metavar="N",
+        help="with --estimate: chunks that train at once (default: what --executor and the "
+        "profile give on this machine; a Ray cluster's is not known: say it)",
+    )
     p.add_argument("--executor", choices=("local", "ray"), help="where chunks train")
     p.add_argument("--address", help="Ray cluster to join, e.g. HOST:6379 (with --executor ray)")
     p.add_argument(
@@ -251,8 +287,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.estimate is not None:
         try:
-            config = build_config(args.profile or "paper", args.overrides)
-            print(estimate_text(estimate(config, args.estimate)))
+            config = build_config(
+                args.profile or "paper", args.overrides, args.executor, args.address
+            )
+            print(estimate_text(estimate(config, args.estimate, args.concurrent)))
         except (ConfigError, OSError, ValueError) as e:
             print(f"paper_repro/run.py: {e}", file=sys.stderr)
             return 2

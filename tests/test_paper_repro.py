@@ -300,8 +300,12 @@ def test_estimate_projects_the_paper_profile_from_the_quick_result():
     per_episode = cands["eval_seconds"].sum() / 250  # 25 policies x 10 episodes
     assert e["eval_s"] == pytest.approx(75 * 10 * per_episode)
     assert e["total_s"] == pytest.approx(e["train_s"] + e["eval_s"])
+    # the local executor trains one chunk at a time: the wall time is the chunks' sum
+    assert (e["chunks"], e["chunks_at_once"], e["waves"]) == (15, 1, 15)
+    assert e["wall_s"] == pytest.approx(e["total_s"])
     text = run.estimate_text(e)
     assert "75 policies" in text and f"{e['total_s'] / 3600:.2f} h" in text
+
     import json
 
     task = json.loads((QUICK / "findings.json").read_text())["provenance"]["task"]
@@ -311,10 +315,34 @@ def test_estimate_projects_the_paper_profile_from_the_quick_result():
     assert ("warning: measured on another task" in text) == bool(differs)
 
 
+def test_estimate_runs_chunks_side_by_side_as_the_executor_would():
+    """A local Ray of 2 CPUs at 1 per task trains two chunks at once; the quick profile's 5
+    chunks then take 3 waves, which is what its committed run took (73 min alone, then two
+    pairs of 83 min: 3.98 h of search)."""
+    run = _module()
+    quick = run.build_config("quick", ["ray_cpus_per_task=1"], executor="ray")
+    assert run.chunks_at_once(quick) == 2
+    e = run.estimate(quick, QUICK)
+    assert (e["chunks"], e["waves"]) == (5, 3)
+    assert e["wall_s"] == pytest.approx(3 / 5 * e["total_s"])
+    assert 3.7 < e["wall_s"] / 3600 < 4.3
+    assert "2 at once (3 waves)" in run.estimate_text(e)
+    # max_in_flight caps it, a cluster's size is not known, and an explicit count wins
+    capped = run.build_config("quick", ["ray_cpus_per_task=1", "max_in_flight=1"], "ray")
+    assert run.chunks_at_once(capped) == 1
+    cluster = run.build_config("quick", [], "ray", "10.0.0.1:6379")
+    assert run.chunks_at_once(cluster) == 1
+    assert run.estimate(cluster, QUICK, concurrent=5)["waves"] == 1
+    with pytest.raises(ValueError, match="chunks at once must be >= 1"):
+        run.estimate(quick, QUICK, concurrent=0)
+
+
 def test_estimate_cli_and_its_errors(tmp_path, capsys):
     run = _module()
     assert run.main(["--estimate", str(QUICK), "--profile", "paper"]) == 0
     assert "projected from" in capsys.readouterr().out
+    assert run.main(["--estimate", str(QUICK), "--profile", "paper", "--concurrent", "3"]) == 0
+    assert "3 at once (5 waves)" in capsys.readouterr().out
     assert run.main(["--estimate", str(tmp_path)]) == 2
     assert "neither candidates.parquet nor candidates.csv" in capsys.readouterr().err
     assert run.main([]) == 2 and "--out RUN is needed" in capsys.readouterr().err
