@@ -69,7 +69,9 @@ class LiveStream:
         self.rec.connect_grpc(url)
         self.rec.send_recording_name(f"{self.run_name} · live")
         self._ids: list[str] = []
-        self._streamed: set[str] = set()  # candidates whose curves arrived update by update
+        # updates that arrived one by one, per candidate (a Ray chunk's may miss some: a chunk
+        # resumed from its saved state, updates lost with a lost Ray)
+        self._streamed: dict[str, int] = {}
         self._episodes: set[str] = set()  # candidates whose episodes were logged
 
     @classmethod
@@ -106,7 +108,7 @@ class LiveStream:
     def update(self, candidate: str, row: Mapping[str, Any]) -> None:
         """Log one training update of ``candidate``."""
         self._know([candidate])
-        self._streamed.add(candidate)
+        self._streamed[candidate] = self._streamed.get(candidate, 0) + 1
         log_training(self.rec, row, candidate_path(candidate))
 
     def evaluated(self, candidate: str, records: list[EpisodeRecord]) -> None:
@@ -119,13 +121,14 @@ class LiveStream:
     # -- the driver's events -------------------------------------------------------------------
     def finished(self, store: Any, results: Iterable[Any]) -> None:
         """Candidates whose results the driver just stored (``CandidateResult`` s): their info
-        row, and their curves and episodes where they did not stream (a remote executor)."""
+        row, and their curves and episodes where they did not stream in full."""
         table = store.candidates().set_index("candidate")
         for r in results:
             cid = r.candidate
             self._know([cid], focus=cid if r.status == "done" else None)
             cpath = candidate_path(cid)
-            if cid not in self._streamed and r.metrics is not None and len(r.metrics):
+            n = 0 if r.metrics is None else len(r.metrics)
+            if n and self._streamed.get(cid, 0) < n:
                 log_training(self.rec, r.metrics, cpath)
             if cid not in self._episodes and r.status == "done":
                 self.evaluated(cid, store.load_episodes(cid))

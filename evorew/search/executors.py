@@ -160,7 +160,8 @@ def _reason(e: BaseException) -> str:
 
 class ChunkObserver(Protocol):
     """Watches a chunk while it runs in this process (live viewing, see
-    :mod:`evorew.record.live`). Ray workers run without one."""
+    :mod:`evorew.record.live`). A Ray task sends its updates to the driver's observer
+    (:mod:`evorew.search.ray_executor`)."""
 
     def update(self, candidate: str, row: dict[str, Any]) -> None:
         """One training update's metrics row of ``candidate`` (``evorew.ppo.train`` columns)."""

@@ -238,9 +238,10 @@ def run_candidates(
 
 
 def _open_executor(config: SearchConfig, executor: Any, live: Any = None) -> tuple[Any, bool]:
-    """(executor, whether this call made it); a local executor streams to ``live``."""
+    """(executor, whether this call made it); an executor that can (the local one, Ray's)
+    streams the chunks' training updates to ``live``."""
     ex, owned = (executor, False) if executor is not None else (_make(config), True)
-    if live is not None and isinstance(ex, LocalExecutor):
+    if live is not None and hasattr(ex, "observer"):
         ex.observer = live
     return ex, owned
 

@@ -11,13 +11,15 @@ stored. It turns them into
 * ``RUN/progress.json`` (written atomically at most every few seconds), from which
   ``evorew status RUN`` shows the same ETA while the run goes on.
 
-The ETA assumes the remaining candidates cost what the finished ones did per update: it is the
-time left in the current chunk (updates left x the mean update time) plus the remaining chunks'
-updates at the same rate. It is a projection, and it says so.
+The ETA assumes the remaining candidates cost what the finished ones did: per update, when the
+chunks stream their updates (the local executor), else per chunk (a Ray task reports when it
+returns): the time left in the chunks in flight plus the chunks not started, shared among as
+many chunks at once as have run at once. It is a projection, and it says so.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 import time
@@ -48,6 +50,11 @@ def format_eta(seconds: float) -> str:
 class Progress:
     """Reports a run's progress (see the module docstring).
 
+    Several chunks may be in flight at once (the Ray executor's); each is tracked on its own.
+    A chunk that streams its updates (the local executor's) shows its update; one that
+    reports only when it returns (a Ray task) shows how long it has run, and the ETA then
+    comes from the finished chunks' wall times, shared among the chunks that run at once.
+
     Args:
       run_dir: the run directory (for progress.json); None writes no file.
       total: candidates in the run (or the generation); done: already finished ones.
@@ -70,12 +77,13 @@ class Progress:
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) if tty is None else tty
         self.every_s = every_s
         self._bar = None
-        self._chunk: list[str] = []
+        self._flight: list[_Chunk] = []  # chunks in flight, oldest first
         self._chunk_size = 1  # candidates per chunk, from the last chunk started
-        self._updates = 0  # updates of the current chunk
-        self._update = 0
-        self._chunk_start = time.monotonic()
+        self._updates = 0  # updates of the last chunk started
         self._update_s: list[float] = []  # seconds per update, all chunks so far
+        self._chunk_s: list[float] = []  # wall seconds of each finished chunk
+        self._at_once = 1  # most chunks seen in flight at once
+        self._streams = False  # the chunks stream their updates (seen once: the executor does)
         self._per_candidate_updates = 0
         self._sps = float("nan")
         self._last_log = self._last_write = -1e9
@@ -100,44 +108,61 @@ class Progress:
         self.chunk_started(candidates, updates)
 
     def update(self, candidate: str, row: dict) -> None:
-        """One training update's metrics row of ``candidate`` (the chunk's first candidate's
-        rows count the updates)."""
-        if not self._chunk or candidate == self._chunk[0]:
-            self.update_rows([row])
+        """One training update's metrics row of ``candidate`` (each chunk's first candidate's
+        rows count its updates)."""
+        chunk = next((c for c in self._flight if c.candidates[:1] == [candidate]), None)
+        if chunk is not None or not self._flight:
+            self.update_rows([row], chunk)
 
     def evaluated(self, candidate: str, records: list) -> None:
         """A candidate's evaluation episodes are in (nothing to show)."""
 
     def finished(self, store: Any, results: list) -> None:
         """A chunk's results are stored."""
-        self.chunk_done(len(results))
+        self.chunk_done(len(results), [r.candidate for r in results])
 
     # -- events, as plain calls -----------------------------------------------------------------
     def chunk_started(self, candidates: list[str], updates: int) -> None:
         """A chunk of ``candidates`` starts training for ``updates`` PPO updates."""
-        self._chunk, self._updates, self._update = list(candidates), int(updates), 0
-        self._chunk_size = max(1, len(self._chunk))
+        now = time.monotonic()
+        chunk = _Chunk(list(candidates), int(updates), start=now, tick=now, streams=self._streams)
+        self._flight.append(chunk)
+        self._at_once = max(self._at_once, len(self._flight))
+        self._chunk_size = max(1, len(candidates))
+        self._updates = int(updates)
         self._per_candidate_updates = max(self._per_candidate_updates, int(updates))
-        self._chunk_start = self._tick = time.monotonic()
         self._emit(force=True)
 
-    def update_rows(self, rows: list[dict]) -> None:
-        """One PPO update of the chunk finished; ``rows`` are the learner's metric rows."""
+    def update_rows(self, rows: list[dict], chunk: _Chunk | None = None) -> None:
+        """One PPO update of ``chunk`` (default: the last one started) finished; ``rows`` are
+        the learner's metric rows."""
+        chunk = chunk or (self._flight[-1] if self._flight else None)
         now = time.monotonic()
-        self._update_s.append(now - self._tick)
-        self._tick = now
-        self._update = int(rows[0].get("update", self._update)) + 1 if rows else self._update + 1
+        if chunk is not None:
+            self._update_s.append(now - chunk.tick)
+            chunk.tick = now
+            self._streams = chunk.streams = True
+            chunk.update = (
+                int(rows[0].get("update", chunk.update)) + 1 if rows else chunk.update + 1
+            )
         sps = rows[0].get("steps_per_s") if rows else None
         if sps is not None:
             self._sps = float(sps)
         self._emit()
 
-    def chunk_done(self, n_finished: int) -> None:
-        """The chunk finished; ``n_finished`` of its candidates are done (or failed)."""
+    def chunk_done(self, n_finished: int, candidates: list[str] | None = None) -> None:
+        """A chunk finished (the one holding ``candidates``; default the oldest in flight);
+        ``n_finished`` of its candidates are done (or failed)."""
         self.done += int(n_finished)
         if self._bar is not None:
             self._bar.update(int(n_finished))
-        self._chunk, self._update = [], self._updates
+        ids = set(candidates or ())
+        chunk = next((c for c in self._flight if ids & set(c.candidates)), None)
+        if chunk is None and self._flight:
+            chunk = self._flight[0]
+        if chunk is not None:
+            self._flight.remove(chunk)
+            self._chunk_s.append(time.monotonic() - chunk.start)
         self._emit(force=True)
 
     def close(self) -> None:
@@ -150,47 +175,64 @@ class Progress:
 
     # -- the numbers ----------------------------------------------------------------------------
     def eta_s(self) -> float:
-        """Projected seconds until every candidate is done (NaN before the first update)."""
-        if not self._update_s:
+        """Projected seconds until every candidate is done (NaN before anything is timed).
+
+        A chunk's time is the mean update time x its updates when chunks stream their updates,
+        else the mean wall time of the finished chunks. What is left (the chunks in flight,
+        less what they have run, and the chunks not started) is shared among as many chunks
+        at once as have run at once."""
+        now = time.monotonic()
+        if self._update_s:
+            per_update = sum(self._update_s) / len(self._update_s)
+            chunk_s = per_update * self._per_candidate_updates
+
+            def left_in(c: _Chunk) -> float:
+                return per_update * max(0, c.updates - c.update)
+
+        elif self._chunk_s:
+            chunk_s = sum(self._chunk_s) / len(self._chunk_s)
+
+            def left_in(c: _Chunk) -> float:
+                return max(0.0, chunk_s - (now - c.start))
+
+        else:
             return float("nan")
-        per_update = sum(self._update_s) / len(self._update_s)
-        in_chunk = max(0, self._updates - self._update) if self._chunk else 0
-        left = self.total - self.done - len(self._chunk)
+        flying = [left_in(c) for c in self._flight]
+        left = self.total - self.done - sum(len(c.candidates) for c in self._flight)
         chunks_left = -(-max(0, left) // self._chunk_size)
-        return per_update * (in_chunk + chunks_left * self._per_candidate_updates)
+        work = sum(flying) + chunks_left * chunk_s
+        return max(max(flying, default=0.0), work / self._at_once)
 
     def state(self) -> dict:
-        """What progress.json holds."""
+        """What progress.json holds: the counts, the last chunk started (``chunk``, ``update``,
+        ``updates``), every chunk in flight (``in_flight``), the rate and the ETA."""
+        now = time.monotonic()
+        last = self._flight[-1] if self._flight else None
         return {
             "time": time.time(),
             "done": self.done,
             "total": self.total,
-            "chunk": self._chunk,
-            "update": self._update,
-            "updates": self._updates,
+            "chunk": last.candidates if last else [],
+            "update": last.update if last else self._updates,
+            "updates": last.updates if last else self._updates,
+            "in_flight": [c.to_dict(now) for c in self._flight],
             "env_steps_per_s": self._sps,
             "eta_s": self.eta_s(),
         }
 
     def line(self) -> str:
         eta = format_eta(self.eta_s())
-        chunk = (
-            f" | chunk of {len(self._chunk)}: update {self._update}/{self._updates}"
-            if self._chunk
-            else ""
-        )
         sps = f" | {self._sps:,.0f} env steps/s" if self._sps == self._sps else ""
-        return f"candidates {self.done}/{self.total}{chunk}{sps} | ETA {eta} (projected)"
+        where = _where(self.state())
+        return f"candidates {self.done}/{self.total}{where}{sps} | ETA {eta} (projected)"
 
     # -- output ---------------------------------------------------------------------------------
     def _emit(self, force: bool = False) -> None:
         now = time.monotonic()
         if self._bar is not None:
-            chunk = f"{self._update}/{self._updates}" if self._chunk else "-"
+            where = _where(self.state()).removeprefix(" | ") or "-"
             sps = f"{self._sps:,.0f}" if self._sps == self._sps else "-"
-            self._bar.set_postfix_str(
-                f"update {chunk}, {sps} steps/s, ETA {format_eta(self.eta_s())}"
-            )
+            self._bar.set_postfix_str(f"{where}, {sps} steps/s, ETA {format_eta(self.eta_s())}")
         elif force or now - self._last_log >= self.every_s:
             self._last_log = now
             print(self.line(), file=self.stream, flush=True)
@@ -202,6 +244,49 @@ class Progress:
             return
         self._last_write = now
         atomic_write_bytes(self.path, json.dumps(self.state()).encode())
+
+
+@dataclasses.dataclass
+class _Chunk:
+    """A chunk in flight: its candidates, its updates, the last one done (if it streams them),
+    when it started and when its last update came (``time.monotonic``)."""
+
+    candidates: list[str]
+    updates: int
+    start: float
+    tick: float
+    update: int = 0
+    streams: bool = False
+
+    def to_dict(self, now: float) -> dict:
+        return {
+            "size": len(self.candidates),
+            "update": self.update if self.streams else None,
+            "updates": self.updates,
+            "running_s": now - self.start,
+        }
+
+
+def _where(state: dict) -> str:
+    """`` | chunk of 3: update 4/10``, or for chunks that report only when they return
+    `` | 2 chunks of 5 in flight, running 12 min 05 s, 3 min 10 s``; "" with none in flight."""
+    flight = state.get("in_flight")
+    if flight is None:  # a progress.json from before ``in_flight`` was written
+        chunk = state.get("chunk") or []
+        return f" | chunk of {len(chunk)}: update {state.get('update')}/{state.get('updates')}" * (
+            bool(chunk)
+        )
+    if not flight:
+        return ""
+    many = len(flight) > 1
+    head = (
+        f" | {len(flight)} chunks of {flight[-1]['size']} in flight"
+        if many
+        else (f" | chunk of {flight[0]['size']}")
+    )
+    if all(c["update"] is not None for c in flight):
+        return head + ": update " + ", ".join(f"{c['update']}/{c['updates']}" for c in flight)
+    return head + ", running " + ", ".join(format_eta(c["running_s"]) for c in flight)
 
 
 class Watchers:
@@ -236,17 +321,20 @@ class Watchers:
 
 
 def describe(state: dict) -> str:
-    """A line for ``evorew status`` from a progress.json state (its ETA counted down by the
-    state's age)."""
-    eta = float(state.get("eta_s", float("nan"))) - float(state.get("age_s", 0.0))
-    chunk = state.get("chunk") or []
-    where = f", chunk of {len(chunk)} at update {state.get('update')}/{state.get('updates')}"
+    """A line for ``evorew status`` from a progress.json state (its ETA and the chunks' running
+    times counted on by the state's age)."""
+    age = float(state.get("age_s", 0.0))
+    eta = float(state.get("eta_s", float("nan"))) - age
+    state = dict(state)
+    if state.get("in_flight"):
+        state["in_flight"] = [{**c, "running_s": c["running_s"] + age} for c in state["in_flight"]]
+    where = _where(state).replace(" | ", ", ", 1)
     sps = state.get("env_steps_per_s")
     rate = f", {sps:,.0f} env steps/s" if isinstance(sps, (int, float)) and sps == sps else ""
     return (
         f"in progress: {state.get('done')}/{state.get('total')} candidates"
-        f"{where if chunk else ''}{rate}; ETA {format_eta(max(eta, 0.0))} (projected, "
-        f"as of {format_eta(state.get('age_s', 0.0))} ago)"
+        f"{where}{rate}; ETA {format_eta(max(eta, 0.0))} (projected, "
+        f"as of {format_eta(age)} ago)"
     )
 
 

@@ -12,6 +12,11 @@ loopback address as on macOS/Windows). We set it when ray is not imported yet, a
 equivalent private constant otherwise; every listening socket is then on 127.0.0.1 (checked
 with ``ss -ltn``). Any other address (``auto``, ``HOST:6379``, ``ray://HOST:10001``) joins that
 cluster, whose workers must have evorew installed.
+
+A chunk's training updates reach the driver while it runs: its task hands every member's
+metrics row to a small actor (:class:`_UpdateSink`, no CPU), which the driver drains each time it
+polls and passes to the executor's ``observer`` (the progress display and the live viewer), as
+the local executor does in process. Evaluation episodes come with the chunk's result.
 """
 
 from __future__ import annotations
@@ -19,13 +24,23 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+import time
 from typing import Any
 
-from evorew.search.executors import CandidateJob, CandidateResult, ChunkSettings, run_chunk
+from evorew.search.executors import (
+    CandidateJob,
+    CandidateResult,
+    ChunkObserver,
+    ChunkSettings,
+    run_chunk,
+)
 
 _LOOPBACK_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
-#: Seconds between checks that a local Ray this executor started still lives, while it waits.
+#: Seconds between checks that a local Ray this executor started still lives, while it waits
+#: (and between the times it passes the chunks' training updates on).
 POLL_S = 5.0
+#: Seconds a task gathers training updates before it sends them to the driver's sink.
+SEND_EVERY_S = 2.0
 
 
 def _ray(loopback: bool = False) -> Any:
@@ -120,6 +135,8 @@ class RayExecutor:
             _remote_chunk
         )
         self._backend = backend
+        self.observer: ChunkObserver | None = None  # sees the chunks' training updates
+        self._sink = _new_sink(ray)
         self._chunks: dict[_Chunk, Any] = {}  # handle -> the ref of its current attempt
         self._given_up: dict[_Chunk, BaseException] = {}  # lost past its retries with the Ray
 
@@ -134,7 +151,7 @@ class RayExecutor:
 
     def submit(self, jobs: list[CandidateJob], settings: ChunkSettings) -> Any:
         handle = _Chunk(jobs, settings)
-        self._chunks[handle] = self._task.remote(jobs, settings, self._backend)
+        self._chunks[handle] = self._task.remote(jobs, settings, self._backend, self._sink)
         return handle
 
     def wait(self, handles: list[Any]) -> tuple[Any, list[CandidateResult]]:
@@ -148,6 +165,7 @@ class RayExecutor:
                     return handle, _lost(handle, self._given_up.pop(handle))
             by_ref = {self._chunks[h]: h for h in handles}
             ready, _ = ray.wait(list(by_ref), num_returns=1, timeout=POLL_S)
+            self._pass_updates(ray)
             if not ready:
                 if self._local and local_ray_lost(ray):
                     self._restart(LocalRayLostError("its raylet or GCS process has exited"))
@@ -166,6 +184,18 @@ class RayExecutor:
             del self._chunks[handle]
             return handle, results
 
+    def _pass_updates(self, ray: Any) -> None:
+        """Hand the training updates the tasks have sent since the last call to the
+        observer; none when the sink is gone with a lost Ray (the restart makes a new one)."""
+        if self.observer is None:
+            return
+        try:
+            rows = ray.get(self._sink.drain.remote(), timeout=POLL_S)
+        except Exception:  # noqa: BLE001 - a lost sink loses updates, never the run
+            return
+        for candidate, row in rows:
+            self.observer.update(candidate, row)
+
     def _retry(self, handle: _Chunk, error: BaseException) -> None:
         ids = ", ".join(j.candidate for j in handle.jobs)
         print(
@@ -174,7 +204,9 @@ class RayExecutor:
             file=sys.stderr,
         )
         handle.attempts += 1
-        self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
+        self._chunks[handle] = self._task.remote(
+            handle.jobs, handle.settings, self._backend, self._sink
+        )
 
     def _restart(self, error: BaseException) -> None:
         """The local Ray this executor started is gone: start a new one and submit every chunk
@@ -195,9 +227,12 @@ class RayExecutor:
         with contextlib.suppress(Exception):  # a dead Ray may not shut down cleanly
             ray.shutdown()
         self._start_local(ray)
+        self._sink = _new_sink(ray)
         for handle in again:
             handle.attempts += 1
-            self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend)
+            self._chunks[handle] = self._task.remote(
+                handle.jobs, handle.settings, self._backend, self._sink
+            )
 
     def close(self) -> None:
         ray = _ray()
@@ -270,7 +305,58 @@ def _failed(handle: _Chunk, error: BaseException) -> list[CandidateResult]:
     return [CandidateResult(j.candidate, "failed", reason) for j in handle.jobs]
 
 
+class _UpdateSink:
+    """A Ray actor that holds the training updates the tasks send until the driver drains
+    them."""
+
+    def __init__(self) -> None:
+        self._rows: list[tuple[str, dict]] = []
+
+    def put(self, rows: list[tuple[str, dict]]) -> None:
+        self._rows.extend(rows)
+
+    def drain(self) -> list[tuple[str, dict]]:
+        rows, self._rows = self._rows, []
+        return rows
+
+
+def _new_sink(ray: Any) -> Any:
+    return ray.remote(num_cpus=0)(_UpdateSink).remote()
+
+
+class _Sender:
+    """A task's observer: gathers its training updates and sends them to the sink every
+    :data:`SEND_EVERY_S` seconds (one message, not one per row), and the rest at the end."""
+
+    def __init__(self, sink: Any) -> None:
+        self.sink, self._rows, self._sent = sink, [], time.monotonic()
+
+    def update(self, candidate: str, row: dict) -> None:
+        self._rows.append((candidate, {k: _plain(v) for k, v in row.items()}))
+        if time.monotonic() - self._sent >= SEND_EVERY_S:
+            self.flush()
+
+    def evaluated(self, candidate: str, records: list) -> None:
+        """Evaluation episodes come back with the chunk's result."""
+
+    def flush(self) -> None:
+        if self._rows:
+            with contextlib.suppress(Exception):  # a lost driver or sink: train on regardless
+                self.sink.put.remote(self._rows)
+        self._rows, self._sent = [], time.monotonic()
+
+
+def _plain(v: Any) -> Any:
+    """A numpy scalar as a Python number (a smaller message); anything else unchanged."""
+    return v.item() if hasattr(v, "item") and getattr(v, "ndim", 1) == 0 else v
+
+
 def _remote_chunk(
-    jobs: list[CandidateJob], settings: ChunkSettings, backend: Any = None
+    jobs: list[CandidateJob], settings: ChunkSettings, backend: Any = None, sink: Any = None
 ) -> list[CandidateResult]:
-    return run_chunk(jobs, settings, backend)
+    sender = _Sender(sink) if sink is not None else None
+    try:
+        return run_chunk(jobs, settings, backend, sender)
+    finally:
+        if sender is not None:
+            sender.flush()

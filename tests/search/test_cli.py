@@ -78,8 +78,10 @@ def test_a_run_shows_progress_and_status_shows_its_eta(tmp_path, capsys):
     )
     assert rc == 0
     err = capsys.readouterr().err
-    # without a terminal: a line per chunk start and end, with the chunk's update and an ETA
-    assert "candidates 0/4 | chunk of 2: update 0/" in err and "ETA" in err
+    # without a terminal: a line per chunk start and end, with the chunk's update (once the
+    # chunks are seen to stream their updates: the first has run 0 s) and an ETA
+    assert "candidates 0/4 | chunk of 2, running 0 s" in err
+    assert "candidates 2/4 | chunk of 2: update 0/" in err and "ETA" in err
     assert "candidates 4/4" in err
     # a run in progress: status reads the progress file the running process writes
     from evorew.search.progress import Progress
@@ -93,4 +95,4 @@ def test_a_run_shows_progress_and_status_shows_its_eta(tmp_path, capsys):
     prog.close()
     assert main(["status", str(run)]) == 0
     out = capsys.readouterr().out
-    assert "in progress: 3/4 candidates, chunk of 1 at update 1/10, 500 env steps/s; ETA" in out
+    assert "in progress: 3/4 candidates, chunk of 1: update 1/10, 500 env steps/s; ETA" in out

@@ -52,3 +52,38 @@ def test_a_missing_or_corrupt_progress_file_reads_as_none(tmp_path):
     assert P.read_progress(tmp_path) is None
     (tmp_path / P.PROGRESS_FILE).write_text("{not json")
     assert P.read_progress(tmp_path) is None
+
+
+def test_chunks_that_report_only_when_they_return_share_the_eta(tmp_path, monkeypatch):
+    """The Ray executor: two chunks in flight at once, no updates until each returns. The line
+    says how long each has run (not "update 0/781"), and once a chunk has returned the ETA is
+    the finished chunks' wall time, shared between the two that run at once."""
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    out = io.StringIO()
+    prog = P.Progress(tmp_path, total=10, stream=out, tty=False, every_s=0.0)
+    prog.started(["a0", "a1"], updates=781)
+    prog.started(["b0", "b1"], updates=781)
+    assert prog.eta_s() != prog.eta_s()  # nothing timed yet: unknown, not a guess
+    clock[0] = 600.0
+    prog._emit(force=True)
+    assert "candidates 0/10 | 2 chunks of 2 in flight, running 10 min 00 s, 10 min 00 s" in (
+        out.getvalue()
+    )
+    assert "update 0/781" not in out.getvalue()
+    clock[0] = 1000.0
+    prog.chunk_done(2, ["a1", "a0"])  # chunk a took 1000 s
+    prog.started(["c0", "c1"], updates=781)
+    clock[0] = 1100.0
+    # left: chunk b (1000 - 1100 s run: 0), chunk c (900 s), chunks d and e (1000 s each),
+    # two at a time
+    assert prog.eta_s() == pytest.approx((0 + 900 + 2 * 1000) / 2)
+    clock[0] = 1200.0
+    prog.chunk_done(2, ["b0", "b1"])
+    assert [c["size"] for c in P.read_progress(tmp_path)["in_flight"]] == [2]
+    # `evorew status` counts the running time on by the file's age
+    state = {**P.read_progress(tmp_path), "age_s": 60.0}
+    assert "chunk of 2, running 4 min 20 s" in P.describe(state)
+    # a progress.json written before chunks in flight were kept still reads
+    old = {"done": 3, "total": 4, "chunk": ["c"], "update": 1, "updates": 10, "eta_s": 5.0}
+    assert "3/4 candidates, chunk of 1: update 1/10; ETA 5 s" in P.describe(old)

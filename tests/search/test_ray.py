@@ -219,3 +219,37 @@ def test_only_lost_workers_and_nodes_count_as_infrastructure_faults():
     assert not infrastructure_fault(Ray, own)
     assert not infrastructure_fault(Ray, own.as_instanceof_cause())
     assert not infrastructure_fault(Ray, ValueError("bad config"))
+
+
+@pytest.mark.slow
+def test_a_ray_chunk_streams_its_training_updates_to_the_driver(tmp_path, small_grid, local_ray):
+    """What a local chunk tells its watchers in process, a Ray chunk tells the driver's: every
+    member's training updates, in order, before its chunk's results are stored; and the
+    progress line then counts updates rather than showing "update 0/N" to the end."""
+    import io
+
+    from evorew.search.progress import Progress, Watchers
+
+    class Seen:
+        def __init__(self) -> None:
+            self.events: list[tuple] = []
+
+        def update(self, candidate: str, row: dict) -> None:
+            self.events.append(("update", candidate, int(row["update"])))
+
+        def finished(self, store, results) -> None:
+            self.events.append(("finished", {r.candidate for r in results}))
+
+    seen, out = Seen(), io.StringIO()
+    progress = Progress(tmp_path / "ray", total=0, stream=out, tty=False, every_s=0.0)
+    cfg = dataclasses.replace(small_grid, executor="ray")
+    table = run_grid(cfg, tmp_path / "ray", live=Watchers(seen, progress)).candidates()
+    assert (table["status"] == "done").all()
+    updates: dict[str, list[int]] = {}
+    for event in seen.events:
+        if event[0] == "update":
+            updates.setdefault(event[1], []).append(event[2])
+        else:  # a chunk stored: each of its members has sent all its updates, in order
+            assert all(updates.get(c) == [0, 1, 2, 3] for c in event[1]), (event, updates)
+    assert sorted(updates) == sorted(table["candidate"])
+    assert ": update 4/" in out.getvalue()
