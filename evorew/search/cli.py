@@ -289,7 +289,7 @@ def summary(store: RunStore) -> dict[str, Any]:
         .head(5)
         .to_dict("records"),
     }
-    out["in_training"] = _saved_chunks(store) if counts["running"] else []
+    out["in_training"] = _saved_chunks(store)
     done = t[t["status"] == "done"]
     if len(done):
         score = task_score(done["poured_mean"], done["spilled_mean"])
@@ -316,14 +316,31 @@ def summary(store: RunStore) -> dict[str, Any]:
 
 
 def _saved_chunks(store: RunStore) -> list[dict[str, Any]]:
-    """The training states kept by the chunks in training (``RUN/train_state``): where a
-    resume of each goes on from."""
+    """The training states kept in ``RUN/train_state``, each with the candidates it trains and
+    their statuses: where a resume goes on from (a chunk in training, or stopped), or, for a
+    chunk lost with its worker or its Ray, where ``--retry-failed`` goes on from."""
     from evorew.ppo.train_state import peek
+    from evorew.search.backends import train_state_path
+    from evorew.search.loop import planned_chunks
 
+    folder = store.path / "train_state"
+    files = sorted(folder.glob("chunk-*.npz"))
+    if not files:
+        return []
+    t = store.candidates()
+    status = dict(zip(t["candidate"], t["status"], strict=True))
+    size = SearchConfig.from_saved(store.meta["config"]).chunk
+    sets = [[c] for c in t["candidate"]]
+    for _, gen in t.groupby("generation", sort=True):
+        for chunk in planned_chunks(gen, size):  # a chunk, and its lost members retried together
+            sets += [chunk, [c for c in chunk if status[c] == "failed"]]
+    owner = {train_state_path(folder, s).name: s for s in sets if s}
     out = []
-    for path in sorted((store.path / "train_state").glob("chunk-*.npz")):
+    for path in files:
         if (head := peek(path)) is not None:
-            out.append({"file": path.name, **head})
+            members = owner.get(path.name, [])
+            states = sorted({status[c] for c in members})
+            out.append({"file": path.name, "candidates": members, "status": states, **head})
     return out
 
 
@@ -349,9 +366,14 @@ def _print_status(s: dict[str, Any]) -> None:
     for f in s["failures"]:
         print(f"  failed:     {f['candidate']}: {f['reason']}")
     for c in s.get("in_training", []):
+        who = f" [{', '.join(c['candidates'])}]" if c.get("candidates") else ""
+        if "failed" in c.get("status", []):
+            then = "lost with its worker or Ray: a resume with --retry-failed goes on from there"
+        else:
+            then = "a resume goes on from there"
         print(
-            f"  saved:      {c['file']} after update {c['update'] + 1} of {c['updates']} "
-            "(a resume goes on from there)"
+            f"  saved:      {c['file']}{who} after update {c['update'] + 1} of {c['updates']} "
+            f"({then})"
         )
 
 

@@ -82,7 +82,7 @@ def _budget(
     return None, ""
 
 
-def _chunks(rows: pd.DataFrame, size: int) -> list[list[str]]:
+def planned_chunks(rows: pd.DataFrame, size: int) -> list[list[str]]:
     """Consecutive groups of at most ``size`` ids sharing from-scratch/fine-tune training."""
     out: list[list[str]] = []
     last = None
@@ -200,7 +200,7 @@ def run_candidates(
     # Chunk boundaries come from the plan, not from what is left (a candidate's result does not
     # depend on its chunk; this keeps a resumed run's chunks those of the plan). A chunk's
     # results are written in one table write, so it is all finished or none of it.
-    planned = _chunks(table[table["candidate"].isin(ids)], config.chunk)
+    planned = planned_chunks(table[table["candidate"].isin(ids)], config.chunk)
     finished = set(table.loc[table["status"].isin(FINISHED), "candidate"])
     queue = [c for c in ([i for i in ch if i not in finished] for ch in planned) if c]
     settings = dataclasses.replace(

@@ -78,6 +78,17 @@ def test_a_chunk_killed_mid_training_resumes_from_its_saved_state(tmp_path, monk
     assert f"after update {killed_at + 1} of 120 (a resume goes on from there)" in (
         capsys.readouterr().out
     )
+    # had the chunk been lost with its Ray worker, its member would be failed, and its state
+    # is where --retry-failed goes on from: status says which candidates a state trains, and so
+    store = RunStore.open(run)
+    cid = store.candidates().query("status == 'running'")["candidate"].iloc[0]
+    store.update_many({cid: {"status": "failed", "reason": "ray task failed: WorkerCrashedError"}})
+    assert cli_main(["status", str(run)]) == 0
+    assert (
+        f"[{cid}] after update {killed_at + 1} of 120 (lost with its worker or Ray: a resume "
+        "with --retry-failed goes on from there)"
+    ) in capsys.readouterr().out
+    store.update_many({cid: {"status": "running", "reason": ""}})
 
     loaded = []
     real_load = train_state.load
