@@ -42,13 +42,16 @@ import argparse
 import time
 
 import numpy as np
+import pandas as pd
 
 from evorew.behaviour.rubric import ACCURATE
+from evorew.behaviour.speed import SpeedReference, fit_speed_rule
 from evorew.config import apply_overrides, from_dict, to_dict
 from evorew.pour import actions
 from evorew.pour.batch import BatchEnv
 from evorew.pour.config import TaskConfig
 from evorew.pour.episode import CONTAINER, GLASS, target_count
+from evorew.record.paper import spearman
 from evorew.reward import RewardWeights, credited_fraction, reward
 from evorew.search.config import SearchConfig
 
@@ -127,11 +130,31 @@ def run(
     return {
         "omega": omega,
         "stop": stop,
+        "park": np.full(n, float(park_x)),
         "terms": terms,
         "fill": env.last.fraction.copy(),
         "stream": reach - first,
+        "reach": reach,
         "effort": terms[:, :, 2].sum(0),
     }
+
+
+def concat(runs: list[dict]) -> dict[str, np.ndarray]:
+    """One result of several :func:`run` results (e.g. one per ``park_x``), along the batch.
+    A save from before ``park`` and ``reach`` were kept reads as waiting at home (0 m) with
+    unknown times to target (NaN)."""
+    out = {}
+    for key in ("omega", "stop", "park", "fill", "stream", "reach", "effort"):
+        out[key] = np.concatenate([_field(r, key) for r in runs])
+    out["terms"] = np.concatenate([r["terms"] for r in runs], axis=1)
+    return out
+
+
+def _field(r: dict, key: str) -> np.ndarray:
+    if key in r:
+        return np.asarray(r[key])
+    n = len(r["omega"])
+    return np.zeros(n) if key == "park" else np.full(n, np.nan)
 
 
 class _Masses:
@@ -162,10 +185,10 @@ def main() -> None:
     )
     ap.add_argument(
         "--park-x",
-        type=float,
-        default=0.0,
-        help="hold the glass here (m along the pose's x; the box's back end is "
-        "-pose_position_range[0]) once the pour is over; default the home pose",
+        default="0",
+        help="comma-separated places to hold the glass once the pour is over (m along the "
+        "pose's x; the box's back end is -pose_position_range[0]), each tried with every pace "
+        "and the optimum taken over them all; default the home pose",
     )
     ap.add_argument(
         "--pre-rate",
@@ -187,82 +210,79 @@ def main() -> None:
     print(f"task {config}")
     t0 = time.perf_counter()
     if args.load:
-        r = dict(np.load(args.load))
-        stops = tuple(float(v) for v in np.unique(r["stop"]))
+        r = concat([dict(np.load(f)) for f in args.load.split(",")])
         print(f"{len(r['omega'])} scripted pours loaded from {args.load}\n")
     else:
         stops = tuple(float(v) for v in args.stops.split(",")) if args.stops else STOPS
         omegas = tuple(float(v) for v in args.omegas.split(",")) if args.omegas else OMEGAS
-        r = run(
-            config,
-            args.episodes,
-            args.seed,
-            args.threads,
-            stops,
-            omegas,
-            args.pre_rate,
-            args.back_rate,
-            args.park_x,
+        parks = [float(v) for v in str(args.park_x).split(",")]
+        r = concat(
+            [
+                run(
+                    config,
+                    args.episodes,
+                    args.seed,
+                    args.threads,
+                    stops,
+                    omegas,
+                    args.pre_rate,
+                    args.back_rate,
+                    park,
+                )
+                for park in parks
+            ]
         )
         if args.save:
             np.savez_compressed(args.save, **r)
         print(
-            f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace "
-            f"and rule) in {time.perf_counter() - t0:.0f} s\n"
+            f"{len(r['omega'])} scripted pours ({args.episodes} randomised episodes per pace, "
+            f"rule and place to wait) in {time.perf_counter() - t0:.0f} s\n"
         )
     credit = credited_fraction(r["fill"], config.overfill_penalty)
-    t = (np.arange(config.episode_steps) + 1) * config.control_dt
-    print("omega rad/s | best stop | credited mean | fill mean +- sd | stream s | effort E")
-    best = {}
-    omegas = tuple(float(v) for v in np.unique(r["omega"]))
-    for w in omegas:
-        by_stop = {s: credit[(r["omega"] == w) & (r["stop"] == s)].mean() for s in stops}
-        s = max(by_stop, key=by_stop.get)
-        k = (r["omega"] == w) & (r["stop"] == s)
-        best[w] = s
+    best = best_stops(r, credit)
+    print(
+        "omega rad/s | wait x m | best stop | credited mean | fill mean +- sd | stream s | effort E"
+    )
+    for (w, park), s in best.items():
+        k = (r["omega"] == w) & (r["park"] == park) & (r["stop"] == s)
         print(
-            f"{w:11.2f} | {s:9.2f} | {credit[k].mean():13.3f} | "
+            f"{w:11.2f} | {park:+8.2f} | {s:9.2f} | {credit[k].mean():13.3f} | "
             f"{r['fill'][k].mean():5.2f} +- {r['fill'][k].std():4.2f} | "
             f"{np.nanmedian(r['stream'][k]):8.2f} | {r['effort'][k].mean():8.2f}"
         )
-    _print_slope(r, credit, best)
+    home = min({p for _, p in best}, key=abs)
+    _print_slope(r, credit, {w: s for (w, p), s in best.items() if p == home})
     print_hold_efforts(config)
     w_ts = tuple(float(v) for v in args.w_t.split(",")) if args.w_t else W_T
     w_es = tuple(float(v) for v in args.w_e.split(",")) if args.w_e else W_E
-    still = _hold_effort(config)
+    opt = optima(r, config, best, w_ts, w_es)
     print(
-        "\nreturn-optimal pace per weight pair (w_a = 10): omega rad/s (stream s) mean return "
-        "(a learnt policy that earns less under the same weights has not found this optimum)"
+        "\nreturn-optimal pour per weight pair (w_a = 10): omega rad/s, where it waits (x m), "
+        "(stream s) mean return (a learnt policy that earns less under the same weights has "
+        "not found this optimum)"
     )
-    print("w_e \\ w_t | " + " | ".join(f"{w:>19.1f}" for w in w_ts))
-    streams = {}
-    accurate = []
+    print("w_e \\ w_t | " + " | ".join(f"{w:>25.1f}" for w in w_ts))
     for we in w_es:
         cells = []
         for wt in w_ts:
-            wts = RewardWeights(w_t=wt, w_e=we)
-            ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
-            means = {w: ret[(r["omega"] == w) & (r["stop"] == best[w])].mean() for w in omegas}
-            w_best = max(means, key=means.get)
-            k = (r["omega"] == w_best) & (r["stop"] == best[w_best])
-            if means[w_best] < -we * still:
-                cells.append(f"{'none':>19}")
-                streams[we, wt] = np.nan
-            else:
-                streams[we, wt] = float(np.nanmedian(r["stream"][k]))
-                fill = r["fill"][k]
-                accurate.append(np.mean((fill >= ACCURATE[0]) & (fill <= ACCURATE[1])))
-                cells.append(f"{w_best:5.2f} ({streams[we, wt]:4.2f}) {means[w_best]:5.2f}")
-        print(f"{we:9.2f} | " + " | ".join(f"{c:>19}" for c in cells))
-    if accurate:
+            o = opt[we, wt]
+            cells.append(
+                "none"
+                if o is None
+                else f"{o['omega']:4.2f} {o['park']:+5.2f} ({o['stream']:4.2f}) {o['ret']:5.2f}"
+            )
+        print(f"{we:9.2f} | " + " | ".join(f"{c:>25}" for c in cells))
+    found = [o for o in opt.values() if o is not None]
+    if found:
         # item 3's rubric asks >= 8 of 10 episodes accurate: the reward's optimum must allow it
+        acc = [o["accurate"] for o in found]
         print(
             f"\nepisodes of the return-optimal pour at {ACCURATE[0]}-{ACCURATE[1]} x the target "
-            f"(the rubric's accuracy), over the weight pairs: {min(accurate):.2f}-"
-            f"{max(accurate):.2f}"
+            f"(the rubric's accuracy), over the weight pairs: {min(acc):.2f}-{max(acc):.2f}"
         )
     if len(w_ts) >= 2:
         lo, hi = min(w_ts), max(w_ts)
+        streams = {k: (np.nan if o is None else o["stream"]) for k, o in opt.items()}
         ratios = [streams[we, hi] / streams[we, lo] for we in w_es]
         order = [
             bool(np.all(np.diff([streams[we, wt] for wt in sorted(w_ts)]) >= 0)) for we in w_es
@@ -273,6 +293,94 @@ def main() -> None:
             + " (>= 1.5); never shorter as w_t grows, per w_e: "
             + " ".join(str(o) for o in order)
         )
+    print_item5(opt, RewardWeights())
+
+
+def best_stops(r: dict, credit: np.ndarray) -> dict[tuple[float, float], float]:
+    """(pace, place to wait) -> the turn-back rule with the best mean credited accuracy: one
+    rule for all episodes, as a policy must use one."""
+    best = {}
+    for w, park in sorted({(float(w), float(p)) for w, p in zip(r["omega"], r["park"])}):
+        k = (r["omega"] == w) & (r["park"] == park)
+        stops = np.unique(r["stop"][k])
+        means = [credit[k & (r["stop"] == s)].mean() for s in stops]
+        best[w, park] = float(stops[int(np.argmax(means))])
+    return best
+
+
+def optima(r: dict, config: TaskConfig, best: dict, w_ts, w_es) -> dict:
+    """(w_e, w_t) -> the return-optimal scripted pour under those weights, over the paces and
+    places to wait (each with its best rule): its ``omega``, ``park``, median ``stream`` and
+    time to target (``reach``, s), mean ``effort`` per episode, mean return ``ret`` and the
+    share of its episodes the rubric calls ``accurate``; None where holding the glass still
+    and pouring nothing earns more than every pour."""
+    t = (np.arange(config.episode_steps) + 1) * config.control_dt
+    still = _hold_effort(config)
+    out = {}
+    for we in w_es:
+        for wt in w_ts:
+            wts = RewardWeights(w_t=wt, w_e=we)
+            ret = reward(r["terms"][..., 0], t[:, None], r["terms"][..., 2], wts).sum(0)
+            masks = {
+                key: (r["omega"] == key[0]) & (r["park"] == key[1]) & (r["stop"] == s)
+                for key, s in best.items()
+            }
+            means = {key: ret[k].mean() for key, k in masks.items()}
+            top = max(means, key=means.get)
+            if means[top] < -we * still:
+                out[we, wt] = None
+                continue
+            k = masks[top]
+            fill = r["fill"][k]
+            out[we, wt] = {
+                "omega": top[0],
+                "park": top[1],
+                "stream": float(np.nanmedian(r["stream"][k])),
+                "reach": float(np.nanmedian(r["reach"][k])),
+                "effort": float(r["effort"][k].mean()),
+                "ret": float(means[top]),
+                "accurate": float(np.mean((fill >= ACCURATE[0]) & (fill <= ACCURATE[1]))),
+            }
+    return out
+
+
+def print_item5(opt: dict, baseline: RewardWeights) -> None:
+    """Item 5's bars (the quick profile's) asked of the reward's own optimum: if the pours the
+    reward prefers have no fast pour by the labeller's speed rule, or an effort that does not
+    fall with w_e, then a policy that follows the reward has none either. The speed rule is
+    the labeller's (:func:`evorew.behaviour.speed.fit_speed_rule`) with the optimum at the
+    baseline weights as its reference, as a run's baseline configuration is."""
+    key = (baseline.w_e, baseline.w_t)
+    rows = [(we, wt, o) for (we, wt), o in opt.items() if o is not None]
+    if key not in opt or opt[key] is None or not np.isfinite(opt[key]["reach"]) or len(rows) < 3:
+        print(
+            f"\nitem 5 at the optimum: needs the baseline pair (w_t {baseline.w_t:g}, w_e "
+            f"{baseline.w_e:g}) among the weights, a pour there, and saved times to target"
+        )
+        return
+    ref = SpeedReference(opt[key]["reach"], "given", "the optimum at the baseline weights")
+    rule = fit_speed_rule(np.array([o["reach"] for _, _, o in rows]), ref)
+    print(f"\nitem 5 at the reward's optimum; speed rule: {rule.describe()}")
+    print("w_e \\ w_t | " + " | ".join(f"{wt:>21.1f}" for wt in sorted({r[1] for r in rows})))
+    for we in sorted({r[0] for r in rows}):
+        cells = []
+        for wt in sorted({r[1] for r in rows}):
+            o = opt.get((we, wt))
+            cells.append(
+                "none"
+                if o is None
+                else f"{rule.label(o['reach']).split()[0]} {o['reach']:4.2f} s E {o['effort']:4.2f}"
+            )
+        print(f"{we:9.2f} | " + " | ".join(f"{c:>21}" for c in cells))
+    labels = [rule.label(o["reach"]) for _, _, o in rows]
+    w_t, w_e = (pd.Series([r[i] for r in rows]) for i in (1, 0))
+    reach = pd.Series([o["reach"] for _, _, o in rows])
+    effort = pd.Series([o["effort"] for _, _, o in rows])
+    print(
+        f"fast pours {labels.count('fast pour')}, slow pours {labels.count('slow pour')} "
+        f"(>= 1 each); Spearman(w_t, time to target) {spearman(w_t, reach):+.2f} (>= 0.5); "
+        f"Spearman(w_e, effort) {spearman(w_e, effort):+.2f} (<= -0.5), over {len(rows)} pairs"
+    )
 
 
 def _print_slope(r: dict, credit: np.ndarray, best: dict) -> None:
