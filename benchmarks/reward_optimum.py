@@ -205,6 +205,13 @@ def main() -> None:
     ap.add_argument(
         "--omegas", default=None, help="comma-separated paces, rad/s (default: 0.2-2.5)"
     )
+    ap.add_argument(
+        "--baseline",
+        default=None,
+        metavar="W_T,W_E",
+        help="the baseline weights whose optimum is the speed rule's reference in item 5's "
+        "check (default RewardWeights(): the grid's centre)",
+    )
     args = ap.parse_args()
     config = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     print(f"task {config}")
@@ -293,7 +300,11 @@ def main() -> None:
             + " (>= 1.5); never shorter as w_t grows, per w_e: "
             + " ".join(str(o) for o in order)
         )
-    print_item5(opt, RewardWeights())
+    base = RewardWeights()
+    if args.baseline:
+        w_t, w_e = (float(v) for v in args.baseline.split(","))
+        base = RewardWeights(w_t=w_t, w_e=w_e)
+    print_item5(opt, base)
 
 
 def best_stops(r: dict, credit: np.ndarray) -> dict[tuple[float, float], float]:
@@ -350,9 +361,12 @@ def print_item5(opt: dict, baseline: RewardWeights) -> None:
     fall with w_e, then a policy that follows the reward has none either. The speed rule is
     the labeller's (:func:`evorew.behaviour.speed.fit_speed_rule`) with the optimum at the
     baseline weights as its reference, as a run's baseline configuration is."""
-    key = (baseline.w_e, baseline.w_t)
+    key = next(
+        (k for k in opt if np.isclose(k[0], baseline.w_e) and np.isclose(k[1], baseline.w_t)),
+        None,
+    )
     rows = [(we, wt, o) for (we, wt), o in opt.items() if o is not None]
-    if key not in opt or opt[key] is None or not np.isfinite(opt[key]["reach"]) or len(rows) < 3:
+    if key is None or opt[key] is None or not np.isfinite(opt[key]["reach"]) or len(rows) < 3:
         print(
             f"\nitem 5 at the optimum: needs the baseline pair (w_t {baseline.w_t:g}, w_e "
             f"{baseline.w_e:g}) among the weights, a pour there, and saved times to target"
