@@ -305,6 +305,32 @@ def main() -> None:
         w_t, w_e = (float(v) for v in args.baseline.split(","))
         base = RewardWeights(w_t=w_t, w_e=w_e)
     print_item5(opt, base)
+    print_indifferent_effort(r, best, opt)
+
+
+def print_indifferent_effort(r: dict, best: dict, opt: dict) -> None:
+    """Where a reward without an effort price (w_e = 0) waits is up to the policy: its optimum
+    ties between the places to wait. Spearman(w_e, effort) over the optima with the w_e = 0
+    pours re-scored waiting at each place (the same pace and rule), so that the bar's reach is
+    known for either end of the tie."""
+    parks = sorted({p for _, p in best})
+    zero = {k: o for k, o in opt.items() if k[0] == 0.0 and o is not None}
+    if len(parks) < 2 or not zero:
+        return
+    cells = []
+    for park in parks:
+        effort = {}
+        for k, o in opt.items():
+            if o is None:
+                continue
+            effort[k] = o["effort"]
+            if k in zero and (o["omega"], park) in best:
+                m = (r["omega"] == o["omega"]) & (r["park"] == park)
+                effort[k] = float(r["effort"][m & (r["stop"] == best[o["omega"], park])].mean())
+        w_e = pd.Series([k[0] for k in effort])
+        rho = spearman(w_e, pd.Series(list(effort.values())))
+        cells.append(f"{rho:+.2f} waiting at {park:+.2f} m")
+    print("Spearman(w_e, effort) with the w_e = 0 optima (indifferent) " + ", ".join(cells))
 
 
 def best_stops(r: dict, credit: np.ndarray) -> dict[tuple[float, float], float]:
