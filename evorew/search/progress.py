@@ -13,8 +13,8 @@ stored. It turns them into
 
 The ETA assumes the remaining candidates cost what the finished ones did: per update, when the
 chunks stream their updates (the local executor), else per chunk (a Ray task reports when it
-returns): the time left in the chunks in flight plus the chunks not started, shared among as
-many chunks at once as have run at once. It is a projection, and it says so.
+returns): the time left in the chunks in flight, then the chunks not started, each in the first
+of as many slots as chunks have run at once to free. It is a projection, and it says so.
 """
 
 from __future__ import annotations
@@ -178,9 +178,9 @@ class Progress:
         """Projected seconds until every candidate is done (NaN before anything is timed).
 
         A chunk's time is the mean update time x its updates when chunks stream their updates,
-        else the mean wall time of the finished chunks. What is left (the chunks in flight,
-        less what they have run, and the chunks not started) is shared among as many chunks
-        at once as have run at once."""
+        else the mean wall time of the finished chunks. The chunks not started then go, one
+        by one, to the first of the slots (as many as chunks have run at once) to free, after
+        what the chunks in flight have left."""
         now = time.monotonic()
         if self._update_s:
             per_update = sum(self._update_s) / len(self._update_s)
@@ -197,11 +197,15 @@ class Progress:
 
         else:
             return float("nan")
-        flying = [left_in(c) for c in self._flight]
         left = self.total - self.done - sum(len(c.candidates) for c in self._flight)
         chunks_left = -(-max(0, left) // self._chunk_size)
-        work = sum(flying) + chunks_left * chunk_s
-        return max(max(flying, default=0.0), work / self._at_once)
+        # as the executors do: each chunk not started goes to the first slot that frees
+        slots = [left_in(c) for c in self._flight]
+        slots += [0.0] * max(0, self._at_once - len(slots))
+        for _ in range(chunks_left):
+            slots.sort()
+            slots[0] += chunk_s
+        return max(slots, default=0.0)
 
     def state(self) -> dict:
         """What progress.json holds: the counts, the last chunk started (``chunk``, ``update``,

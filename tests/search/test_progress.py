@@ -75,9 +75,9 @@ def test_chunks_that_report_only_when_they_return_share_the_eta(tmp_path, monkey
     prog.chunk_done(2, ["a1", "a0"])  # chunk a took 1000 s
     prog.started(["c0", "c1"], updates=781)
     clock[0] = 1100.0
-    # left: chunk b (1000 - 1100 s run: 0), chunk c (900 s), chunks d and e (1000 s each),
-    # two at a time
-    assert prog.eta_s() == pytest.approx((0 + 900 + 2 * 1000) / 2)
+    # left: chunk b (1000 - 1100 s run: 0), chunk c (900 s), then chunks d and e (1000 s
+    # each), two at a time: d where b's slot frees (now), e where c's does (in 900 s)
+    assert prog.eta_s() == pytest.approx(900 + 1000)
     clock[0] = 1200.0
     prog.chunk_done(2, ["b0", "b1"])
     assert [c["size"] for c in P.read_progress(tmp_path)["in_flight"]] == [2]
