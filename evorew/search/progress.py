@@ -33,6 +33,9 @@ PROGRESS_FILE = "progress.json"
 LOG_EVERY_S = 30.0
 #: Seconds between writes of progress.json.
 WRITE_EVERY_S = 5.0
+#: Updates (of any chunk) whose mean time the ETA uses: the recent ones, so that the first
+#: updates' compile time and a machine that got busier or freer do not linger in it.
+RECENT_UPDATES = 100
 
 
 def format_eta(seconds: float) -> str:
@@ -177,13 +180,15 @@ class Progress:
     def eta_s(self) -> float:
         """Projected seconds until every candidate is done (NaN before anything is timed).
 
-        A chunk's time is the mean update time x its updates when chunks stream their updates,
+        A chunk's time is the mean time of the last :data:`RECENT_UPDATES` updates x its
+        updates when chunks stream their updates,
         else the mean wall time of the finished chunks. The chunks not started then go, one
         by one, to the first of the slots (as many as chunks have run at once) to free, after
         what the chunks in flight have left."""
         now = time.monotonic()
         if self._update_s:
-            per_update = sum(self._update_s) / len(self._update_s)
+            recent = self._update_s[-RECENT_UPDATES:]
+            per_update = sum(recent) / len(recent)
             chunk_s = per_update * self._per_candidate_updates
 
             def left_in(c: _Chunk) -> float:

@@ -87,3 +87,19 @@ def test_chunks_that_report_only_when_they_return_share_the_eta(tmp_path, monkey
     # a progress.json written before chunks in flight were kept still reads
     old = {"done": 3, "total": 4, "chunk": ["c"], "update": 1, "updates": 10, "eta_s": 5.0}
     assert "3/4 candidates, chunk of 1: update 1/10; ETA 5 s" in P.describe(old)
+
+
+def test_the_eta_follows_the_recent_updates(monkeypatch):
+    """The first update compiles (a minute, say) and a busy machine slows the next ones: the
+    ETA uses the last RECENT_UPDATES updates, not every update since the start."""
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    prog = P.Progress(None, total=1, stream=io.StringIO(), tty=False)
+    prog.chunk_started(["a"], updates=1000)
+    clock[0] += 60.0  # the compile
+    prog.update_rows([{"update": 0}])
+    for u in range(1, P.RECENT_UPDATES + 1):
+        clock[0] += 2.0
+        prog.update_rows([{"update": u}])
+    left = 1000 - (P.RECENT_UPDATES + 1)
+    assert prog.eta_s() == pytest.approx(2.0 * left)
