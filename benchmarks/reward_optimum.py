@@ -349,10 +349,11 @@ def optima(r: dict, config: TaskConfig, best: dict, w_ts, w_es) -> dict:
     """(w_e, w_t) -> the return-optimal scripted pour under those weights, over the paces and
     places to wait (each with its best rule): its ``omega``, ``park``, median ``stream`` and
     time to target (``reach``, s), mean ``effort`` per episode, mean return ``ret`` and the
-    share of its episodes the rubric calls ``accurate``; None where holding the glass still
-    and pouring nothing earns more than every pour."""
+    share of its episodes the rubric calls ``accurate``; None where pouring nothing and
+    holding the glass still, at the cheapest of the places to wait, earns more than every
+    pour."""
     t = (np.arange(config.episode_steps) + 1) * config.control_dt
-    still = _hold_effort(config)
+    still = _hold_effort(config, tuple(sorted({p for _, p in best})))
     out = {}
     for we in w_es:
         for wt in w_ts:
@@ -460,9 +461,12 @@ def print_hold_efforts(config: TaskConfig) -> None:
         print(f"   {x:+.2f} | " + " | ".join(f"{e:6.2f}" for e in total[3 * i : 3 * i + 3]))
 
 
-def _hold_effort(config: TaskConfig) -> float:
-    """Effort of an episode that holds the glass still at the home pose (not pouring)."""
-    return float(_hold_efforts(config, np.zeros((4, 6))).mean())
+def _hold_effort(config: TaskConfig, parks: tuple[float, ...] = (0.0,)) -> float:
+    """Effort of an episode that pours nothing and holds the glass still at the cheapest of
+    ``parks`` (m along the pose's x; 0 the home pose)."""
+    pose = np.zeros((4 * len(parks), 6))
+    pose[:, 0] = np.repeat(parks, 4)
+    return float(_hold_efforts(config, pose).reshape(len(parks), 4).mean(1).min())
 
 
 def _hold_efforts(config: TaskConfig, pose: np.ndarray) -> np.ndarray:
