@@ -339,10 +339,15 @@ class _Sender:
     def evaluated(self, candidate: str, records: list) -> None:
         """Evaluation episodes come back with the chunk's result."""
 
-    def flush(self) -> None:
+    def flush(self, wait: bool = False) -> None:
+        """Send the gathered rows; ``wait``: until the sink holds them (the task's last send,
+        so that the driver, which drains the sink once it sees the task done, finds them: the
+        sink orders one caller's messages, not this task's against the driver's)."""
         if self._rows:
             with contextlib.suppress(Exception):  # a lost driver or sink: train on regardless
-                self.sink.put.remote(self._rows)
+                ref = self.sink.put.remote(self._rows)
+                if wait:
+                    _ray().get(ref, timeout=60)
         self._rows, self._sent = [], time.monotonic()
 
 
@@ -359,4 +364,4 @@ def _remote_chunk(
         return run_chunk(jobs, settings, backend, sender)
     finally:
         if sender is not None:
-            sender.flush()
+            sender.flush(wait=True)
