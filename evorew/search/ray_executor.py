@@ -151,8 +151,14 @@ class RayExecutor:
 
     def submit(self, jobs: list[CandidateJob], settings: ChunkSettings) -> Any:
         handle = _Chunk(jobs, settings)
-        self._chunks[handle] = self._task.remote(jobs, settings, self._backend, self._sink)
+        self._send(handle)
         return handle
+
+    def _send(self, handle: _Chunk) -> None:
+        """Submit (again) the chunk of ``handle``; its task sends its training updates to the
+        sink only when someone watches them (an undrained sink would only grow)."""
+        sink = self._sink if self.observer is not None else None
+        self._chunks[handle] = self._task.remote(handle.jobs, handle.settings, self._backend, sink)
 
     def wait(self, handles: list[Any]) -> tuple[Any, list[CandidateResult]]:
         """Block until one submitted chunk finishes; (its handle, its results). A chunk lost
@@ -204,9 +210,7 @@ class RayExecutor:
             file=sys.stderr,
         )
         handle.attempts += 1
-        self._chunks[handle] = self._task.remote(
-            handle.jobs, handle.settings, self._backend, self._sink
-        )
+        self._send(handle)
 
     def _restart(self, error: BaseException) -> None:
         """The local Ray this executor started is gone: start a new one and submit every chunk
@@ -230,9 +234,7 @@ class RayExecutor:
         self._sink = _new_sink(ray)
         for handle in again:
             handle.attempts += 1
-            self._chunks[handle] = self._task.remote(
-                handle.jobs, handle.settings, self._backend, self._sink
-            )
+            self._send(handle)
 
     def close(self) -> None:
         ray = _ray()
