@@ -33,8 +33,10 @@ PROGRESS_FILE = "progress.json"
 LOG_EVERY_S = 30.0
 #: Seconds between writes of progress.json.
 WRITE_EVERY_S = 5.0
-#: Updates (of any chunk) whose mean time the ETA uses: the recent ones, so that the first
-#: updates' compile time and a machine that got busier or freer do not linger in it.
+#: Updates (of any chunk) whose mean time the ETA uses: the recent ones, so that a machine
+#: that got busier or freer does not linger in it. A chunk's first update is not timed at all:
+#: it also compiles the learner (or loads a saved state), ~40 s against ~10 s for the next ones
+#: on 2 cores, and alone it made the first ETA of a run 8-13 h for a 2 h run.
 RECENT_UPDATES = 100
 
 
@@ -142,7 +144,15 @@ class Progress:
         chunk = chunk or (self._flight[-1] if self._flight else None)
         now = time.monotonic()
         if chunk is not None:
-            self._update_s.append(now - chunk.tick)
+            first = int(rows[0].get("update", chunk.update)) if rows else chunk.update
+            if chunk.first_at is not None and first < chunk.update - 1:
+                chunk.first_at = None  # a retried or restarted chunk: it compiles again
+            # a chunk's first update also compiles, sets up or loads its state: untimed, and so
+            # are the rows that came with it (a Ray task sends its updates in batches)
+            if chunk.first_at is None:
+                chunk.first_at = now
+            elif now > chunk.first_at:
+                self._update_s.append(now - chunk.tick)
             chunk.tick = now
             self._streams = chunk.streams = True
             chunk.update = (
@@ -266,6 +276,7 @@ class _Chunk:
     tick: float
     update: int = 0
     streams: bool = False
+    first_at: float | None = None  # when its first update came (the later ones are timed)
 
     def to_dict(self, now: float) -> dict:
         return {

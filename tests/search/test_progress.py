@@ -103,3 +103,49 @@ def test_the_eta_follows_the_recent_updates(monkeypatch):
         prog.update_rows([{"update": u}])
     left = 1000 - (P.RECENT_UPDATES + 1)
     assert prog.eta_s() == pytest.approx(2.0 * left)
+
+
+def test_a_chunks_first_update_is_not_timed(monkeypatch):
+    """A chunk's first update compiles the learner (or loads a saved state): the ETA waits for
+    the second instead of projecting the compile over the whole run; a chunk started later
+    (a resumed one) does not bring its own compile in either."""
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    prog = P.Progress(None, total=2, stream=io.StringIO(), tty=False)
+    prog.chunk_started(["a"], updates=100)
+    clock[0] += 40.0
+    prog.update_rows([{"update": 0}])
+    assert prog.eta_s() != prog.eta_s()  # unknown, not 100 x 40 s
+    clock[0] += 10.0
+    prog.update_rows([{"update": 1}])
+    assert prog.eta_s() == pytest.approx(10.0 * (98 + 100))  # and b, not started
+    prog.chunk_started(["b"], updates=100)
+    clock[0] += 45.0
+    prog.update_rows([{"update": 2}], prog._flight[0])
+    prog.update_rows([{"update": 50}], prog._flight[1])  # b's first: resumed at 50
+    # a's two timed updates (10 s, 45 s) x its 97 left; b's first, in the same instant, not
+    assert prog.eta_s() == pytest.approx((10.0 + 45.0) / 2 * 97)
+
+
+def test_a_batch_of_first_updates_and_a_retried_chunk_are_not_timed(monkeypatch):
+    """A Ray task sends its updates in batches: when its first batch holds several updates,
+    none of them is timed (the compile is in the first, the rest arrive at no cost); a chunk
+    run again from an earlier update (a lost worker's retry) compiles again, untimed."""
+    clock = [0.0]
+    monkeypatch.setattr(P.time, "monotonic", lambda: clock[0])
+    prog = P.Progress(None, total=1, stream=io.StringIO(), tty=False)
+    prog.chunk_started(["a"], updates=100)
+    clock[0] += 50.0
+    for u in (0, 1, 2):  # one batch: the compile and two updates
+        prog.update_rows([{"update": u}])
+    assert prog.eta_s() != prog.eta_s()  # not 0 s
+    clock[0] += 20.0
+    for u in (3, 4):  # the next batch: 20 s for two updates
+        prog.update_rows([{"update": u}])
+    assert prog.eta_s() == pytest.approx(10.0 * 95)
+    clock[0] += 300.0  # the worker was lost: the chunk restarts from update 0
+    prog.update_rows([{"update": 0}])
+    assert prog.eta_s() == pytest.approx(10.0 * 99)  # the restart's 300 s not in it
+    clock[0] += 10.0
+    prog.update_rows([{"update": 1}])
+    assert prog.eta_s() == pytest.approx(10.0 * 98)
