@@ -15,6 +15,7 @@ import pytest
 
 from evorew.config import load_config, to_dict
 from evorew.pour.config import TaskConfig
+from evorew.reward import RewardWeights
 from evorew.search.config import SearchConfig
 from tests.scripts import load_script
 
@@ -45,7 +46,9 @@ def test_profiles_are_the_papers_experiment_at_three_scales():
     assert paper.grid_z == (-2.0, -1.0, 0.0, 1.0, 2.0) and paper.seeds == (0, 1, 2)
     assert paper.eval_episodes == 10 and paper.ppo == SearchConfig().ppo  # the baseline PPO
     assert paper.task == SearchConfig().task
-    assert paper.baseline == SearchConfig().baseline
+    # the grid is centred where the reward's optimum moves both ways (w_t 3.2-316 s, the
+    # profiles' comment): the library's baseline w_t, 10 s, sits where the optimum is flat
+    assert paper.baseline == RewardWeights(w_t=31.6227766) == cfg["quick"].baseline
     # quick is one seed of the paper's experiment at the paper's budget (at half of it, 23 of
     # 25 policies underfilled); smoke is a tiny budget
     assert cfg["quick"].ppo == paper.ppo and cfg["quick"].seeds == (paper.seeds[0],)
@@ -317,15 +320,13 @@ def test_estimate_projects_the_paper_profile_from_the_quick_result():
 
 def test_estimate_runs_chunks_side_by_side_as_the_executor_would():
     """A local Ray of 2 CPUs at 1 per task trains two chunks at once; the quick profile's 5
-    chunks then take 3 waves, which is what its committed run took (73 min alone, then two
-    pairs of 83 min: 3.98 h of search)."""
+    chunks then take 3 waves of the measured chunk's time."""
     run = _module()
     quick = run.build_config("quick", ["ray_cpus_per_task=1"], executor="ray")
     assert run.chunks_at_once(quick) == 2
     e = run.estimate(quick, QUICK)
     assert (e["chunks"], e["waves"]) == (5, 3)
-    assert e["wall_s"] == pytest.approx(3 / 5 * e["total_s"])
-    assert 3.7 < e["wall_s"] / 3600 < 4.3
+    assert e["wall_s"] == pytest.approx(3 / 5 * e["total_s"]) == pytest.approx(3 * e["chunk_s"])
     assert "2 at once (3 waves)" in run.estimate_text(e)
     # max_in_flight caps it, a cluster's size is not known, and an explicit count wins
     capped = run.build_config("quick", ["ray_cpus_per_task=1", "max_in_flight=1"], "ray")
@@ -383,3 +384,4 @@ def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
     with pytest.raises(SystemExit, match="--command"):
         (out / "paper_repro_slices.json").unlink()
         export.export(out, tmp_path / "export2", None, None)
+
