@@ -199,6 +199,7 @@ def export(run: Path, out: Path, command: str | None, wall_s: float | None) -> d
                 "wall_s": wall_s,
                 "phases_s": {},
                 "stop": meta.get("last_stop", "?"),
+                "recorded": False,
             }
         ]
     found["provenance"] = {
@@ -247,7 +248,6 @@ def readme(f: dict, name: str) -> str:
     c, pc = f["class_counts"], f["paper_counts"]
     n = max(1, sum(c.values()))
     wall = f"{p['wall_s'] / 60:.0f} min" if p.get("wall_s") else "not recorded"
-    n_slices = len(p.get("slices", []))
     speeds = f["pour_speeds"]
     lines = [
         f"# paper_repro result: the `{name}` profile",
@@ -257,7 +257,7 @@ def readme(f: dict, name: str) -> str:
         f"- command: `{p['command']}`",
         f"- commit: `{p['commit']}`",
         f"- machine: {p['machine']}",
-        f"- wall time: {wall}" + (f" in {n_slices} slices" if n_slices > 1 else ""),
+        f"- wall time: {wall}{_slices_text(p.get('slices', []))}",
         f"- run created: {p['created']}",
         f"- versions: {', '.join(f'{k} {v}' for k, v in sorted(p['versions'].items()))}",
         "",
@@ -312,6 +312,19 @@ def readme(f: dict, name: str) -> str:
         "",
     ]
     return "\n".join(lines)
+
+
+def _slices_text(recorded: list[dict]) -> str:
+    """`` in 3 slices``; with slices that did not end, how many ended and how long the others
+    ran (:func:`slices.killed_text`)."""
+    # a slice made of --command / --wall-s (no slices file) was not recorded: nothing to bound
+    killed = slices.killed_text([s for s in recorded if s.get("recorded", True)])
+    if not killed:
+        return f" in {len(recorded)} slices" if len(recorded) > 1 else ""
+    ended = sum(s.get("wall_s") is not None for s in recorded)
+    if not ended:
+        return f" ({killed})"
+    return f" in the {ended} slice{'s' * (ended != 1)} that ended; {killed}"
 
 
 def wall_time_markdown(f: dict) -> list[str]:

@@ -385,3 +385,50 @@ def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
         (out / "paper_repro_slices.json").unlink()
         export.export(out, tmp_path / "export2", None, None)
 
+
+def test_a_killed_slice_still_says_how_long_it_ran(tmp_path):
+    """A running slice records how long it has run every heartbeat, so a slice killed with
+    SIGKILL keeps it; one recorded before heartbeats is bounded by the next slice's start; the
+    export's README says how many slices ended and how long the others ran."""
+
+    sl = _script("slices")
+    first = sl.Slice(tmp_path, "python paper_repro/run.py --out x", heartbeat_s=0.05)
+    deadline = time.monotonic() + 10
+    while "seen_s" not in sl.read(tmp_path)[0] and time.monotonic() < deadline:
+        time.sleep(0.02)
+    first._stop.set()  # as if killed: its heartbeats stop, its end never comes
+    first._beats.join()
+    seen = sl.read(tmp_path)[0]
+    assert seen["wall_s"] is None and seen["seen_s"] >= 0.05 and seen["seen"]
+    second = sl.Slice(tmp_path, "python paper_repro/run.py --out x", heartbeat_s=0.05)
+    time.sleep(0.12)
+    assert second.end("complete")["wall_s"] >= 0.1
+    assert not second._beats.is_alive()
+    after = sl.read(tmp_path)
+    time.sleep(0.15)  # three heartbeats: none comes after the end
+    assert sl.read(tmp_path) == after and after[1]["stop"] == "complete"
+    assert after[0] == seen and after[0]["id"] != after[1]["id"]
+    # at least its last heartbeat, at most one more
+    assert sl.killed_bounds(after)[0] == (seen["seen_s"], pytest.approx(seen["seen_s"] + 0.05))
+    assert ">= 0.0 min (last seen" in "\n".join(sl.markdown(after))
+    # another invocation rewrote the file meanwhile (its own entry first): each finds its own
+    third = sl.Slice(tmp_path, "python paper_repro/compare_explore.py", heartbeat_s=60)
+    sl._write(tmp_path, [{"id": "other", "command": "x"}, *sl.read(tmp_path)])
+    third.end("complete")
+    final = sl.read(tmp_path)
+    assert [s["id"] for s in final] == ["other", after[0]["id"], after[1]["id"], third.entry["id"]]
+    assert final[-1]["stop"] == "complete" and final[1:3] == after
+
+    # recorded before heartbeats: the next slice's start is all that bounds it
+    old = [
+        {**after[0], "started": "2026-12-25T04:52:48+00:00"},
+        {**after[1], "started": "2026-12-25T07:35:44+00:00", "wall_s": 600.0},
+    ]
+    del old[0]["seen_s"], old[0]["seen"]
+    assert sl.killed_bounds(old) == [(None, 9776.0), (600.0, 600.0)]
+    assert "<= 162.9 min (until slice 2 started)" in "\n".join(sl.markdown(old))
+    text = _export_module()._slices_text(old)
+    assert text == (
+        " in the 1 slice that ended; 1 slice that did not end (killed, or still running): "
+        "at most 163 min more (until the next slice started)"
+    )
