@@ -91,8 +91,8 @@ def check_same_grid(grid: pd.DataFrame, search) -> None:
             raise SystemExit(
                 f"error: the grid's {name} {have.round(4).tolist()} are not the atlas config's "
                 f"grid {np.round(want, 4).tolist()}: give the config the grid was run with "
-                "(the committed quick result is of the first grid: --set t_scale=additive "
-                "--set baseline.w_t=4 --set sigma_t=1.5)"
+                "(--config its profile, and --set the overrides its README's commands name, "
+                "e.g. baseline.w_t=10 for a quick run made before the grid was centred at 31.6 s)"
             )
 
 

@@ -28,9 +28,11 @@ policy below the passing one (a learning failure) or not (it ranks it above, or 
 apart), paired over the same episodes (:func:`print_preference`).
 
     python benchmarks/time_preference.py [--w-t 1,10,100] [--w-e 0,1] [--seeds 0,1] [--steps N]
+        [--base-w-t 10]
         [--init-from assets/baseline_pour.npz | --init-dir DIR] [--set KEY=VALUE] [--task KEY=VALUE]
         [--save-dir DIR [--snapshot-every N]]
     python benchmarks/time_preference.py --check DIR [--episodes 10] [--task KEY=VALUE]
+        [--base-w-t 10]
 """
 
 from __future__ import annotations
@@ -118,8 +120,11 @@ def row(wt: float, we: float, s: int, r: dict) -> str:
     )
 
 
-def checks_only(folder: Path, task: TaskConfig, episodes: int = 10) -> None:
-    """Evaluate every ``wt{w_t}-we{w_e}-s{seed}.npz`` in ``folder`` and print its row."""
+def checks_only(
+    folder: Path, task: TaskConfig, episodes: int = 10, base: RewardWeights | None = None
+) -> None:
+    """Evaluate every ``wt{w_t}-we{w_e}-s{seed}.npz`` in ``folder`` and print its row (and the
+    bars of :func:`print_bars` around the baseline weights ``base``)."""
     files = sorted(folder.glob("wt*-we*-s*.npz"))
     if not files:
         raise SystemExit(f"no wt*-we*-s*.npz checkpoints in {folder}: give a --save-dir's folder")
@@ -134,7 +139,7 @@ def checks_only(folder: Path, task: TaskConfig, episodes: int = 10) -> None:
         out[(wt, we, s)] = summarise(recs, RewardWeights(w_t=wt, w_e=we))
         print(row(wt, we, s, out[(wt, we, s)]), flush=True)
     print_preference(out)
-    print_bars(out)
+    print_bars(out, base)
 
 
 def print_preference(out: dict) -> None:
@@ -179,6 +184,13 @@ def main() -> None:
     ap.add_argument("--w-t", default="1,10,100")
     ap.add_argument("--w-e", default="0,1")
     ap.add_argument("--seeds", default="0,1")
+    ap.add_argument(
+        "--base-w-t",
+        type=float,
+        default=RewardWeights().w_t,
+        help="the baseline w_t, where --w-e's members train (default: the library's "
+        f"{RewardWeights().w_t:g} s; the paper_repro grid's centre is 31.6 s)",
+    )
     ap.add_argument("--steps", type=int, default=POUR_BASELINE.total_env_steps)
     ap.add_argument("--init-from", default=None, help="fine-tune every member from this policy")
     ap.add_argument(
@@ -206,7 +218,9 @@ def main() -> None:
     task = from_dict(TaskConfig, apply_overrides(to_dict(TaskConfig()), args.task))
     cfg = dataclasses.replace(POUR_BASELINE, total_env_steps=args.steps)
     cfg = from_dict(PPOConfig, apply_overrides(to_dict(cfg), args.set))
-    base = RewardWeights()
+    if not args.base_w_t > 0:
+        raise SystemExit(f"--base-w-t must be > 0 s, got {args.base_w_t}")
+    base = RewardWeights(w_t=args.base_w_t)
     seeds = [int(v) for v in args.seeds.split(",")]
     pairs = [(float(w), base.w_e) for w in args.w_t.split(",") if w]
     pairs += [(base.w_t, float(w)) for w in args.w_e.split(",") if w]
@@ -214,7 +228,7 @@ def main() -> None:
     members = [(wt, we, s) for wt, we in pairs for s in seeds]
     weights = np.array([RewardWeights(base.w_a, wt, we).as_array() for wt, we, _ in members])
     if args.check:
-        checks_only(Path(args.check), task, args.episodes)
+        checks_only(Path(args.check), task, args.episodes, base)
         return
     init = None
     if args.init_from and args.init_dir:
@@ -271,16 +285,17 @@ def main() -> None:
         r = out[(wt, we, s)] = summarise(recs, RewardWeights(base.w_a, wt, we))
         print(row(wt, we, s, r))
     print_preference(out)
-    print_bars(out)
+    print_bars(out, base)
 
 
-def print_bars(out: dict) -> None:
+def print_bars(out: dict, base: RewardWeights | None = None) -> None:
     """Item 3's checks over the policies of ``out`` ((w_t, w_e, seed) -> :func:`summarise`):
     the stream ratio and the time-to-target order over the w_t at the baseline w_e, the
     rubric, and per seed w_e's smallest against its largest at the baseline w_t: effort, and
     the parked glass's reach paired over the same evaluation episodes (mean difference +- its
-    standard error), which says whether the motion differs measurably."""
-    base = RewardWeights()
+    standard error), which says whether the motion differs measurably. ``base``: the baseline
+    weights (default :class:`~evorew.reward.RewardWeights`)."""
+    base = base or RewardWeights()
     seeds = sorted({s for _, _, s in out})
     w_ts = sorted({wt for wt, we, _ in out if we == base.w_e})
     if len(w_ts) >= 2:

@@ -161,3 +161,14 @@ def test_the_bars_pair_the_parked_glass_over_the_same_episodes(capsys):
         "(1.50 x)" in text and "reach w_e=1.0 less w_e=0.0 -4.00 +- 0.00 cm over 4 paired" in text
     )
     assert "seed 1: effort" not in text and "seed 1: time" not in text
+
+    # around the paper_repro grid's centre: the w_e pair is read at the given baseline w_t
+    out = {
+        (31.6, 0.0, 0): policy(1.9, 1.1, home, effort=3.0),
+        (31.6, 1.0, 0): policy(1.8, 1.0, [x - 0.02 for x in home], effort=2.0),
+        (10.0, 0.0, 0): policy(1.4, 0.8, home, effort=9.0),
+    }
+    tp.print_bars(out, tp.RewardWeights(w_t=31.6))
+    text = capsys.readouterr().out
+    assert "seed 0: effort w_e=0.0: 3.00, w_e=1.0: 2.00 (1.50 x)" in text
+    assert "reach w_e=1.0 less w_e=0.0 -2.00 +- 0.00 cm" in text
