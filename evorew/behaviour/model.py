@@ -30,7 +30,12 @@ import sklearn
 from evorew.behaviour import naming, rubric
 from evorew.behaviour.cluster import ClusterFit, Space, fit_clusters
 from evorew.behaviour.features import ID_COLUMNS
-from evorew.behaviour.reference import SHIPPED_POLICY, choose_reference
+from evorew.behaviour.reference import (
+    SHIPPED_POLICY,
+    choose_reference,
+    paired_count,
+    paired_times,
+)
 from evorew.behaviour.speed import SpeedReference, SpeedRule, fit_speed_rule
 from evorew.io import check_header, load_npz, save_npz
 
@@ -132,6 +137,8 @@ class LabelModel:
         if rest.any() and self.fit is not None:
             clusters[rest] = self.fit.predict(df[rest])
         rule = self.speed if self.speed.defined else _own_rule(df, original, rest)
+        if rule.paired:
+            df = df.assign(**{naming.SPEED_TIME: paired_times(df, rule.reference.time_s)})
         labels, explanations, groups = [], [], []
         for i in range(n):
             row = df.iloc[i]
@@ -139,7 +146,7 @@ class LabelModel:
                 lab, why = naming.EXCLUDED, "excluded: still pouring when the episode ended"
                 group = lab
             elif original[i]:
-                lab = naming.pour_name(rule.label(float(row["time_to_target"])), row)
+                lab = naming.pour_name(rule.label(naming.speed_time(row)), row)
                 why = naming.explain_pour(lab, naming.row_centroid(row), rule)
                 group = lab
             else:
@@ -234,13 +241,17 @@ def _rule_to_json(rule: SpeedRule) -> dict[str, Any]:
         "reference": {"time_s": ref.time_s, "source": ref.source, "detail": ref.detail},
         "fast_below": rule.fast_below,
         "slow_above": rule.slow_above,
+        "paired": rule.paired,
     }
 
 
 def _rule_from_json(d: dict[str, Any]) -> SpeedRule:
     ref = d["reference"]
     reference = SpeedReference(float(ref["time_s"]), str(ref["source"]), str(ref["detail"]))
-    return SpeedRule(reference, float(d["fast_below"]), float(d["slow_above"]))
+    paired = d.get("paired", False)  # a model saved before paired times: not paired
+    if not isinstance(paired, bool):
+        raise ValueError(f"speed rule 'paired' must be true or false, got {paired!r}")
+    return SpeedRule(reference, float(d["fast_below"]), float(d["slow_above"]), paired)
 
 
 #: The arrays of a saved :class:`ClusterFit`: its :class:`Space` fields, fitted labels and
@@ -320,7 +331,17 @@ def fit_label_model(
     if reference is None:
         ref, notes = choose_reference(keep, task, policy)
     original = _original(keep)
-    speed = fit_speed_rule(keep.loc[original, "time_to_target"].to_numpy(dtype=float), ref)
+    # Paired with the baseline configuration's pours of the same episodes when they are the
+    # reference, and fitted on one point per policy (the speed module's docstring)
+    paired = ref.source == "baseline configuration" and "candidate" in keep
+    paired = paired and paired_count(keep) > 0
+    if paired:
+        keep = keep.assign(**{naming.SPEED_TIME: paired_times(keep, ref.time_s)})
+        points = keep[original].groupby("candidate")[naming.SPEED_TIME].median()
+        speed = fit_speed_rule(points.to_numpy(dtype=float), ref, paired=True)
+    else:
+        times = keep.loc[original, "time_to_target"].to_numpy(dtype=float)
+        speed = fit_speed_rule(times, ref)
     rest = keep[~original].reset_index(drop=True)
     fit, families, centroids, explanations = None, {}, {}, {}
     if len(rest):

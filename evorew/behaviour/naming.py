@@ -131,12 +131,24 @@ def ending(c) -> str:
     return ENDINGS[2]
 
 
+#: Column of an episode's paired time to target, when its rule is paired (see
+#: :mod:`evorew.behaviour.speed`): what the speed rule reads instead of ``time_to_target``.
+SPEED_TIME = "speed_time"
+
+
+def speed_time(c) -> float:
+    """The time the speed rule reads for an episode or centroid ``c``: its paired time
+    (:data:`SPEED_TIME`) when it has one, else its time to target (NaN: never reached)."""
+    t = _num(c, SPEED_TIME, np.nan)
+    return t if np.isfinite(t) else _num(c, "time_to_target", np.nan)
+
+
 def variant_name(c, rule: SpeedRule) -> str:
     """The pour-variant name of rule 2f (e.g. "slow pour, dosed, not at rest"), or ""."""
     end = ending(c)
     if not end:
         return ""
-    return f"{pour_name(rule.label(_num(c, 'time_to_target', np.nan)), c)}, {end}"
+    return f"{pour_name(rule.label(speed_time(c)), c)}, {end}"
 
 
 def _num(c, key: str, default: float) -> float:
@@ -271,7 +283,10 @@ def _speed(c, rule: SpeedRule) -> str:
         base += f"; fast < {rule.fast_below:.1f} s, slow > {rule.slow_above:.1f} s"
     doses = _num(c, "doses", 0.0)
     dosed = f" in {doses:.0f} doses" if doses >= DOSED_MIN else ""
-    return f"target in the container at {t:.1f} s{dosed} ({base})"
+    paired = ""
+    if rule.paired and np.isfinite(speed_time(c)) and np.isfinite(_num(c, SPEED_TIME, np.nan)):
+        paired = f", {speed_time(c):.1f} s paired with the baseline's pour of this episode"
+    return f"target in the container at {t:.1f} s{dosed}{paired} ({base})"
 
 
 def explain_variant(label: str, c, rule: SpeedRule) -> str:

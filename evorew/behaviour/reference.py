@@ -144,6 +144,54 @@ def from_baseline_episodes(df: pd.DataFrame) -> tuple[SpeedReference | None, str
     return SpeedReference(float(np.median(times)), "baseline configuration", detail), ""
 
 
+def _baseline_times(df: pd.DataFrame) -> np.ndarray | None:
+    """[N] the median time to target of the baseline configuration's original-task pours of
+    each row's episode (same ``seed`` and ``episode``; NaN where it has none), or None when the
+    table lacks the columns or holds no such pour."""
+    need = ("seed", "episode", "time_to_target", BASELINE_COLUMN, "original_task", "still_pouring")
+    if not len(df) or any(c not in df for c in need):
+        return None
+    pour = df["original_task"].astype(bool) & ~df["still_pouring"].astype(bool)
+    base = df[pour & df[BASELINE_COLUMN].astype(bool) & np.isfinite(df["time_to_target"])]
+    if not len(base):
+        return None
+    t_base = base.groupby(["seed", "episode"])["time_to_target"].median()
+    keys = pd.MultiIndex.from_arrays([df["seed"], df["episode"]])
+    return t_base.reindex(keys).to_numpy(dtype=float)
+
+
+def paired_count(df: pd.DataFrame) -> int:
+    """How many pours outside the baseline configuration reached the target on an episode the
+    baseline configuration poured too (0: nothing to pair, the speed rule stays unpaired)."""
+    t_base = _baseline_times(df)
+    if t_base is None:
+        return 0
+    t = df["time_to_target"].to_numpy(dtype=float)
+    other = ~df[BASELINE_COLUMN].astype(bool).to_numpy() & np.isfinite(t)
+    return int((other & np.isfinite(t_base)).sum())
+
+
+def paired_times(df: pd.DataFrame, reference_s: float) -> np.ndarray:
+    """[N] each episode's time to target paired with the baseline configuration's pour of the
+    same episode (same ``seed`` and ``episode``: the same liquid, amount and container place):
+    ``t x reference_s / t_base``, with ``t_base`` the median time of the baseline configuration's
+    original-task pours of that episode; the time the pour would take on the baseline's median
+    episode. An episode the baseline did not pour to the task gets its candidate's median ratio
+    over its paired episodes; one whose candidate has none keeps its own time, and NaN (never
+    reached the target) stays NaN. The raw times when the table has no baseline pour, or no
+    ``seed`` / ``episode`` column."""
+    t = df["time_to_target"].to_numpy(dtype=float) if len(df) else np.zeros(0)
+    t_base = _baseline_times(df)
+    if t_base is None or not np.isfinite(reference_s):
+        return t.copy()
+    ratio = t / t_base
+    if "candidate" in df:
+        own = pd.Series(ratio).groupby(df["candidate"].to_numpy()).transform("median")
+        ratio = np.where(np.isfinite(ratio), ratio, own.to_numpy(dtype=float))
+    ratio = np.where(np.isfinite(ratio), ratio, t / reference_s)
+    return np.where(np.isfinite(t), ratio * reference_s, np.nan)
+
+
 def choose_reference(
     df: pd.DataFrame,
     task: Mapping | None = None,

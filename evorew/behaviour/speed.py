@@ -20,6 +20,16 @@ unless the zone holds no wider gap than theirs (a continuum of times), and with 
 zone the boundary is its middle (a factor sqrt(ZONE[0] * ZONE[1]) ~ 1.41 from the reference).
 A fitted rule keeps its boundaries in seconds, so a saved label model names another run's pours
 with the same boundaries.
+
+**Paired times** (:attr:`SpeedRule.paired`). Every policy of a run is evaluated on the same
+randomised episodes, and the liquid drawn for an episode moves its time to target by up to 2x
+(the committed quick result's baseline pours take 1.76-3.64 s over its 10 episodes), more than
+the weights move a policy's pace. When the reference is the baseline configuration's pours, each
+episode's time is therefore first paired with theirs on the same episode
+(:func:`evorew.behaviour.reference.paired_times`: ``t x reference / t_baseline``, the time the
+pour would take on the baseline's median episode), and the rule is fitted on the policies' median
+paired times, one point per policy (the paper names policies, and 240 episodes of a continuum of
+paces leave no gap for the boundary): BENCHMARKS.md, session 26.
 """
 
 from __future__ import annotations
@@ -77,11 +87,15 @@ class SpeedReference:
 
 @dataclasses.dataclass(frozen=True)
 class SpeedRule:
-    """Fitted speed boundaries: fast below ``fast_below`` s, slow above ``slow_above`` s."""
+    """Fitted speed boundaries: fast below ``fast_below`` s, slow above ``slow_above`` s.
+
+    ``paired``: the boundaries are in paired seconds (see the module docstring), and the times
+    given to :meth:`label` must be paired the same way."""
 
     reference: SpeedReference
     fast_below: float
     slow_above: float
+    paired: bool = False
 
     @property
     def defined(self) -> bool:
@@ -102,6 +116,7 @@ class SpeedRule:
         return (
             f"reference {self.reference.describe()}; fast < {self.fast_below:.2f} s, "
             f"slow > {self.slow_above:.2f} s"
+            + (", times paired with the baseline's on the same episodes" if self.paired else "")
         )
 
     def to_dict(self) -> dict:
@@ -117,6 +132,7 @@ class SpeedRule:
             "fast_below_s": num(self.fast_below),
             "slow_above_s": num(self.slow_above),
             "zone": list(ZONE),
+            "paired": self.paired,
         }
 
 
@@ -140,15 +156,16 @@ def boundary(points: np.ndarray, lo: float, hi: float, outer: str) -> float:
     return float((best[1] + best[2]) / 2)
 
 
-def fit_speed_rule(times: np.ndarray, reference: SpeedReference) -> SpeedRule:
+def fit_speed_rule(times: np.ndarray, reference: SpeedReference, paired: bool = False) -> SpeedRule:
     """The boundaries of the module's rule for the times to target (s) of a run's original-task
-    pours (NaNs ignored) around ``reference``; an undefined rule when the reference is NaN."""
+    pours (NaNs ignored) around ``reference``; an undefined rule when the reference is NaN.
+    ``paired``: the times are paired ones (the policies' medians), and so is the rule."""
     ref = reference.time_s
     if not np.isfinite(ref):
-        return SpeedRule(reference, float("nan"), float("nan"))
+        return SpeedRule(reference, float("nan"), float("nan"), paired)
     x = np.log(np.asarray(times, dtype=float))
     r, inner, outer = np.log(ref), np.log(ZONE[0]), np.log(ZONE[1])
     pts = np.append(x[np.isfinite(x)], r)
     fast = boundary(pts, r - outer, r - inner, "lo")
     slow = boundary(pts, r + inner, r + outer, "hi")
-    return SpeedRule(reference, float(np.exp(fast)), float(np.exp(slow)))
+    return SpeedRule(reference, float(np.exp(fast)), float(np.exp(slow)), paired)

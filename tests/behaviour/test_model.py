@@ -238,3 +238,37 @@ def test_another_kind_or_version_is_refused_with_how_to_refit(zoo_model, tmp_pat
     save_npz(tmp_path / "v9.label", {"kind": "evorew.LabelModel", "version": 9}, {})
     with pytest.raises(LabelModelError, match=r"version 9; this evorew reads version 3: refit"):
         LabelModel.load(tmp_path / "v9.label")
+
+
+def test_a_policy_faster_than_the_baseline_on_every_liquid_is_fast(tmp_path):
+    """Randomised episodes: each liquid sets the pace (the baseline takes 1.2, 2.0 and 3.3 s),
+    so the pooled times of a policy 0.6 x and one 1.9 x the baseline's overlap the baseline's
+    own. Paired with the baseline's pour of the same episode they are fast and slow."""
+    recs = [
+        synth.synth_record("base_pour", synth.variant("base_pour", np.random.default_rng(i)), i)
+        for i in range(9)
+    ]
+    df = features(recs)
+    base = np.array([1.2, 2.0, 3.3])
+    df["candidate"] = ["b"] * 3 + ["f"] * 3 + ["s"] * 3
+    df["seed"], df["episode"] = 7, [0, 1, 2] * 3
+    df["time_to_target"] = np.concatenate([base, 0.6 * base, 1.9 * base])
+    df["baseline_config"] = df["candidate"] == "b"
+    assert df["original_task"].all()
+    model = fit_label_model(df, method="kmeans")
+    assert model.speed.paired and model.speed.reference.time_s == pytest.approx(2.0)
+    pol = policy_labels(model.apply(df)).set_index("candidate")["label"]
+    assert pol.to_dict() == {"b": "base pour", "f": "fast pour", "s": "slow pour"}
+    out = model.apply(df)
+    why = out.loc[df["candidate"] == "f", "label_explanation"].iloc[2]
+    assert "target in the container at 2.0 s, 1.2 s paired with the baseline's pour" in why
+    assert "times paired with the baseline's on the same episodes" in model.speed.describe()
+    again = LabelModel.load(model.save(tmp_path / "paired.label"))
+    assert again.speed == model.speed and again.apply(df)["label"].equals(out["label"])
+    # unpaired (each episode seeded apart) the liquid passes for speed: the baseline's own
+    # three pours come out fast, base and slow
+    alone = df.assign(seed=np.arange(9))
+    solo = fit_label_model(alone, method="kmeans")
+    assert not solo.speed.paired
+    labels = solo.apply(alone)["label"]
+    assert labels[df["candidate"] == "b"].tolist() == ["fast pour", "base pour", "slow pour"]

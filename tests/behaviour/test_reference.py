@@ -4,6 +4,7 @@ import dataclasses
 import json
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from evorew.behaviour import reference as REF
@@ -108,3 +109,41 @@ def test_measuring_an_untrained_policy_refuses(tmp_path):
     with pytest.raises(ValueError, match="no base pour to refer to"):
         REF.measure_shipped(path, episodes=2)
     assert not REF.reference_path(path).exists()
+
+
+def _liquids(times: dict[str, list[float]], base: str) -> pd.DataFrame:
+    """A table of the same 3 episodes (seed 5) for each candidate of ``times`` (NaN: missed)."""
+    rows = [
+        {
+            "candidate": c,
+            "seed": 5,
+            "episode": i,
+            "time_to_target": t,
+            "original_task": bool(np.isfinite(t)),
+            "still_pouring": False,
+            REF.BASELINE_COLUMN: c == base,
+        }
+        for c, ts in times.items()
+        for i, t in enumerate(ts)
+    ]
+    return pd.DataFrame(rows)
+
+
+def test_a_pour_is_timed_against_the_baseline_on_the_same_episode():
+    """The liquid of episode i takes the baseline 1, 2 or 4 s: a policy twice as fast on each is
+    0.5 x the reference (2 s) paired, though its own times span 0.5-2 s."""
+    df = _liquids(
+        {"b": [1.0, 2.0, np.nan], "f": [0.5, 1.0, 2.0], "s": [np.nan, 4.0, 7.0]}, base="b"
+    )
+    t = REF.paired_times(df, 2.0)
+    # b is the reference on its episodes; f is paired on 0 and 1 and its third episode (which the
+    # baseline missed) gets its median ratio; s misses episode 0 and keeps its 2x on episode 2
+    np.testing.assert_allclose(t, [2.0, 2.0, np.nan, 1.0, 1.0, 1.0, np.nan, 4.0, 4.0])
+    assert REF.paired_count(df) == 3  # f twice, s once
+    assert REF.paired_count(df.assign(seed=[5, 5, 5, 6, 6, 6, 6, 6, 6])) == 0  # other episodes
+    # without a baseline pour, or the episode keys, the raw times
+    raw = df["time_to_target"].to_numpy()
+    np.testing.assert_array_equal(
+        REF.paired_times(df.assign(**{REF.BASELINE_COLUMN: False}), 2.0), raw
+    )
+    np.testing.assert_array_equal(REF.paired_times(df.drop(columns="seed"), 2.0), raw)
