@@ -8,6 +8,7 @@ are written through the store, under its lock (:meth:`evorew.search.store.RunSto
 
 from __future__ import annotations
 
+import datetime
 import os
 import time
 from pathlib import Path
@@ -27,6 +28,7 @@ from evorew.config import ConfigError
 from evorew.search.config import SearchConfig
 from evorew.search.plan import baseline_mask
 from evorew.search.store import RunStore
+from evorew.versions import source_commit
 
 
 def _baseline(store: RunStore, cands: pd.DataFrame) -> set[str]:
@@ -73,8 +75,14 @@ def label_run(
     with store.driving():
         cands, feats, _ = _features(store)
         episodes, model = label_episodes(feats, model, **fit_kwargs)
+        made = {  # which labeller made these labels, and when (a run is labelled again later)
+            "labelled": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+            "commit": source_commit(),
+        }
         store.write_labels(
-            episodes, policy_columns(cands["candidate"], episodes), speed_summary(model)
+            episodes,
+            policy_columns(cands["candidate"], episodes),
+            {**speed_summary(model), **made},
         )
     return store.candidates(), episodes, model
 

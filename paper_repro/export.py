@@ -211,10 +211,23 @@ def export(run: Path, out: Path, command: str | None, wall_s: float | None) -> d
         "slices": recorded,
         "versions": versions,
         "task": meta.get("config", {}).get("task"),
+        "labels": _labels_made(run),
     }
     (out / "findings.json").write_text(json.dumps(found, indent=1, default=str) + "\n")
     (out / "README.md").write_text(readme(found, out.name))
     return found
+
+
+def _labels_made(run: Path) -> dict | None:
+    """When and by which commit the run's labels were made (``labels.json``), or None for a
+    labelling that predates the record."""
+    try:
+        rule = json.loads((run / "labels.json").read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(rule, dict) or not rule.get("labelled"):
+        return None
+    return {"labelled": rule["labelled"], "commit": rule.get("commit") or "unknown"}
 
 
 def _write_report(out: Path, md: str, title: str) -> None:
@@ -259,6 +272,14 @@ def readme(f: dict, name: str) -> str:
         f"- machine: {p['machine']}",
         f"- wall time: {wall}{_slices_text(p.get('slices', []))}",
         f"- run created: {p['created']}",
+        *(
+            [
+                f"- labels: made by `evorew label` at {p['labels']['labelled']} with the "
+                f"labeller of commit `{p['labels']['commit']}`"
+            ]
+            if p.get("labels")
+            else []
+        ),
         f"- versions: {', '.join(f'{k} {v}' for k, v in sorted(p['versions'].items()))}",
         "",
         "### Slices",

@@ -378,6 +378,10 @@ def test_a_run_in_slices_exports_every_slice(tmp_path, capsys):
     readme = (tmp_path / "export" / "README.md").read_text()
     assert "in 2 slices" in readme and "| 2 | `python paper_repro/run.py --out" in readme
     assert "## Where the wall time went" in readme and "| report |" in readme
+    # which labeller made the labels (a run can be labelled again after its slices)
+    made = json.loads((out / "labels.json").read_text())
+    assert f["provenance"]["labels"] == {"labelled": made["labelled"], "commit": made["commit"]}
+    assert f"- labels: made by `evorew label` at {made['labelled']} with the labeller" in readme
     assert (tmp_path / "export" / "report.html").is_file()
     assert len(list((tmp_path / "export" / "figures").glob("tile_*.png"))) == 4  # the gallery
     capsys.readouterr()
