@@ -92,3 +92,29 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
     assert bench.main(args) == 0  # given again: the run is resumed, not retrained
     again = json.loads((out / "findings.json").read_text())
     assert again["atlas_train_s"] == f["atlas_train_s"] and again["per_point"] == per
+
+
+COMMITTED = ROOT / "paper_repro" / "results" / "atlas"
+
+
+@pytest.mark.skipif(not (COMMITTED / "findings.json").is_file(), reason="no committed atlas result")
+def test_the_committed_atlas_findings_follow_from_its_points():
+    """The committed atlas result (issue 19, item 3): its agreement, time-to-target difference
+    and verdicts are what its per-point rows give, against the committed grid's labels."""
+    f = json.loads((COMMITTED / "findings.json").read_text())
+    per = f["per_point"]
+    grid = pd.read_csv(ROOT / f["grid"]["path"] / "candidates.csv")
+    grid = grid[grid["status"] == "done"]
+    assert len(per) == f["points"] == len(grid)
+    by_w = {(round(r.w_t, 3), round(r.w_e, 3)): r.label for r in grid.itertuples()}
+    assert [p["grid"] for p in per] == [by_w[(round(p["w_t"], 3), round(p["w_e"], 3))] for p in per]
+    same = np.mean([p["grid"] == p["atlas"] for p in per])
+    assert f["label_agreement"] == pytest.approx(same)
+    rels = [p["ttt_rel_diff"] for p in per if p["ttt_rel_diff"] is not None]
+    assert f["ttt_median_rel_diff"] == pytest.approx(float(np.median(rels)))
+    assert f["env_step_fraction"] == pytest.approx(f["atlas_env_steps"] / f["grid"]["env_steps"])
+    bench = _bench()
+    assert f["meets"]["label_agreement"] == (same >= bench.AIMS["label_agreement"])
+    assert f["meets"]["env_step_fraction"] == (f["env_step_fraction"] <= 0.2 + 1e-9)
+    readme = (COMMITTED / "README.md").read_text()
+    assert "python benchmarks/atlas_vs_grid.py" in readme and f"{same:.0%}" in readme
