@@ -284,8 +284,9 @@ def _speed(c, rule: SpeedRule) -> str:
     doses = _num(c, "doses", 0.0)
     dosed = f" in {doses:.0f} doses" if doses >= DOSED_MIN else ""
     paired = ""
-    if rule.paired and np.isfinite(speed_time(c)) and np.isfinite(_num(c, SPEED_TIME, np.nan)):
-        paired = f", {speed_time(c):.1f} s paired with the baseline's pour of this episode"
+    t_paired = _num(c, SPEED_TIME, np.nan)
+    if rule.paired and np.isfinite(t_paired):
+        paired = f", {t_paired:.1f} s paired with the baseline's pour of this episode"
     return f"target in the container at {t:.1f} s{dosed}{paired} ({base})"
 
 
