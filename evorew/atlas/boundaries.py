@@ -2,7 +2,8 @@
 
 Two lattice points are neighbours when their indices differ by one along one axis (w_t or w_e).
 Each neighbouring pair with two different labels gives one boundary point, half way between
-their weights; ``evorew explore --from-atlas RUN`` starts the open-ended search there.
+their weights; ``evorew explore --from-atlas RUN`` starts the open-ended search there, rarest
+skills first (:func:`search_order`).
 """
 
 from __future__ import annotations
@@ -59,10 +60,31 @@ def find_boundaries(candidates: pd.DataFrame) -> list[Boundary]:
     return out
 
 
+def search_order(found: list[Boundary], labels: pd.Series) -> list[Boundary]:
+    """``found`` in the order the search takes them: one boundary of each pair of labels in
+    turn (round robin), the pairs ordered by how rare their two labels are on the lattice
+    (``labels``: one per point; the pair with the smallest summed count first, then the first
+    in lattice order), each pair's boundaries in lattice order.
+
+    A small population takes only the first few starts. In lattice order they would all lie
+    on the first edge of the map, often between the same two labels (a base and a fast pour
+    along one row); in this order it starts once at each kind of edge, where a rare skill
+    borders another first, which is where a new skill is likeliest."""
+    count = labels.astype(str).value_counts()
+    groups: dict[tuple[str, str], list[Boundary]] = {}
+    for b in found:
+        groups.setdefault(tuple(sorted((b.label_a, b.label_b))), []).append(b)
+    keys = sorted(groups, key=lambda k: count.get(k[0], 0) + count.get(k[1], 0))  # stable
+    out = []
+    for i in range(max((len(g) for g in groups.values()), default=0)):
+        out += [groups[k][i] for k in keys if i < len(groups[k])]
+    return out
+
+
 def start_weights(run: str | os.PathLike) -> tuple[tuple[float, float], ...]:
     """(w_t, w_e) of every boundary of the labelled atlas run at ``run`` (for
-    ``SearchConfig.start_weights``); a clear error when it is no atlas run, is not labelled, or
-    shows one label everywhere."""
+    ``SearchConfig.start_weights``), in :func:`search_order`; a clear error when it is no
+    atlas run, is not labelled, or shows one label everywhere."""
     from evorew.search.store import RunStore
 
     store = RunStore.open(run)
@@ -79,4 +101,5 @@ def start_weights(run: str | os.PathLike) -> tuple[tuple[float, float], ...]:
             f"the atlas run {run} shows one label on its whole lattice: no boundary to start "
             "the search at (explore without --from-atlas)"
         )
-    return tuple((b.w_t, b.w_e) for b in found)
+    done = t[(t["status"] == "done") & (t["label"].astype(str) != "")]
+    return tuple((b.w_t, b.w_e) for b in search_order(found, done["label"]))

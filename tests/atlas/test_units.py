@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from evorew.atlas import scale as sc
-from evorew.atlas.boundaries import find_boundaries
+from evorew.atlas.boundaries import find_boundaries, search_order
 from evorew.atlas.config import AtlasSettings, load_atlas_config
 from evorew.atlas.env import ConditionedEnv
 from evorew.atlas.figure import atlas_map_figure
@@ -208,6 +208,19 @@ def test_boundaries_are_the_midpoints_of_differing_neighbours():
     assert find_boundaries(_labelled([["a", "a"], ["a", "a"]])) == []
     t.loc[t["candidate"] == "atlas_t00_e02", "label"] = ""  # unlabelled points have no edges
     assert len(find_boundaries(t)) == 4
+
+
+def test_the_search_starts_once_at_each_kind_of_boundary_rarest_labels_first():
+    # a row of base | fast edges first in lattice order, then one rim-cleaning point
+    labels = [["base", "fast", "base"], ["base", "fast", "base"], ["base", "rim", "base"]]
+    t = _labelled(labels)
+    found = find_boundaries(t)
+    assert [(b.label_a, b.label_b) for b in found[:2]] == [("base", "fast"), ("fast", "base")]
+    order = search_order(found, t["label"])
+    pairs = [tuple(sorted((b.label_a, b.label_b))) for b in order]
+    assert pairs[:3] == [("fast", "rim"), ("base", "rim"), ("base", "fast")]
+    assert sorted(order, key=found.index) == found  # the same boundaries, reordered
+    assert search_order([], t["label"]) == []
 
 
 def test_a_log_scale_lattice_is_mapped_on_a_log_w_t_axis():
