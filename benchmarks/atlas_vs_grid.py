@@ -2,7 +2,16 @@
 
 Trains the atlas (``evorew atlas``) at a budget of ``--fraction`` (default 1/5) of the grid
 run's env steps, evaluates its lattice and, exactly, the grid's own points (``evorew atlas
-point``), labels it, and compares it with the grid run at the grid's points:
+point``), labels it, and compares it with the grid run at the grid's points.
+
+The atlas is labelled by the grid's labeller (``--labeller grid``, the default): the label
+model fitted on the grid's own episodes (as ``evorew label`` fitted it on the grid run; from an
+exported result, its ``episodes.csv``), applied to the atlas's episodes, so that one ruler
+names both (its speed boundaries, in paired times against each run's own baseline point, and
+its clusters). ``--labeller own`` fits a model on the atlas's own episodes instead, as
+``evorew label ATLAS`` does; a dense lattice is a continuum of paces with no gap for the speed
+rule to split at, so that labeller calls nearly every point a base pour. Both agreements are
+recorded; the run is left labelled by the one chosen.
 
 * label agreement: the share of grid points where the atlas's label equals the grid policy's
   (aim >= 80 %), and the same for the label class;
@@ -42,13 +51,19 @@ import pandas as pd
 from evorew.atlas.config import load_atlas_config
 from evorew.atlas.figure import atlas_map_figure
 from evorew.atlas.run import MODE, add_point, resume_atlas, run_atlas
+from evorew.behaviour.labelling import label_episodes
+from evorew.behaviour.model import LabelModel
 from evorew.io import atomic_write_bytes
-from evorew.pipeline import label_run
+from evorew.pipeline import label_run, run_features
 from evorew.record.figures import save_figure
 from evorew.search.store import RunStore
 from evorew.versions import source_commit
 
 AIMS = {"label_agreement": 0.80, "ttt_median_rel_diff": 0.15, "env_step_fraction": 0.20}
+LABELLERS = {
+    "grid": "the grid's label model (fitted on the grid's episodes)",
+    "own": "a label model fitted on the atlas's own episodes",
+}
 GRID_COLUMNS = ("candidate", "w_t", "w_e", "label", "label_class", "time_to_target_mean")
 
 
@@ -79,6 +94,26 @@ def read_grid(path: Path) -> tuple[pd.DataFrame, dict]:
     if (done["label"] == "").any():
         raise SystemExit(f"error: the grid at {path} is not labelled (evorew label RUN)")
     return done.reset_index(drop=True), info
+
+
+def grid_label_model(path: Path) -> LabelModel:
+    """The label model fitted on the grid's own episodes: those of a run directory, or an
+    exported result's ``episodes.csv`` (its features as exported; the model refitted on them
+    gives the result's labels: ``tests/atlas/test_benchmark.py``)."""
+    if (path / "episodes.csv").is_file():
+        feats = pd.read_csv(path / "episodes.csv")
+        feats = feats.drop(columns=[c for c in ("label", "label_class") if c in feats])
+        found = path / "findings.json"
+        task = json.loads(found.read_text())["provenance"].get("task") if found.is_file() else None
+        feats.attrs["task"] = task
+    elif (path / "run.json").is_file():
+        feats = run_features(path)[1]
+    else:
+        raise SystemExit(f"error: {path} has no episodes (episodes.csv or a run directory)")
+    model = label_episodes(feats)[1]
+    if model is None:
+        raise SystemExit(f"error: every episode of the grid at {path} is still pouring")
+    return model
 
 
 def check_same_grid(grid: pd.DataFrame, search) -> None:
@@ -169,6 +204,12 @@ def main(argv: list[str] | None = None) -> int:
         help="the atlas run directory (given again: resumed)",
     )
     p.add_argument("--out", type=Path, default=Path("paper_repro/results/atlas"))
+    p.add_argument(
+        "--labeller",
+        choices=("grid", "own"),
+        default="grid",
+        help="label the atlas with the grid's fitted label model (default) or fit its own",
+    )
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
     if not 0 < args.fraction <= 1:
@@ -189,9 +230,26 @@ def main(argv: list[str] | None = None) -> int:
         run_atlas(config, args.run)
     store = RunStore.open(args.run)
     ids = _grid_rows(store, grid, args.run)
-    cands, _, _ = label_run(args.run)
-    at = cands.set_index("candidate").loc[ids].reset_index()
-    findings = compare(at, grid)
+    # the labeller not chosen first (for the record), the chosen one last (the run keeps it);
+    # the grid's is skipped when it is not chosen and the grid has no episodes
+    other = "own" if args.labeller == "grid" else "grid"
+    has_episodes = (args.grid / "episodes.csv").is_file() or (args.grid / "run.json").is_file()
+    model = grid_label_model(args.grid) if args.labeller == "grid" or has_episodes else None
+    both = {}
+    for name in (other, args.labeller):
+        if name == "grid" and model is None:
+            continue
+        cands, _, used = label_run(args.run, model=model if name == "grid" else None)
+        at = cands.set_index("candidate").loc[ids].reset_index()
+        both[name] = {**compare(at, grid), "speed": used.speed.describe() if used else None}
+    findings = both[args.labeller]
+    keys = ("label_agreement", "class_agreement", "speed")
+    findings.update(
+        labeller=args.labeller,
+        other_labeller={"labeller": other, **{k: both[other][k] for k in keys}}
+        if other in both
+        else None,
+    )
     meta = RunStore.open(args.run).meta
     findings.update(
         grid=info,
@@ -235,6 +293,15 @@ def summary(f: dict) -> str:
     )
 
 
+def _other_line(o: dict | None) -> list[str]:
+    if not o:
+        return []
+    return [
+        f"- labelled by {LABELLERS[o['labeller']]} instead: label agreement "
+        f"{o['label_agreement']:.0%}, classes {o['class_agreement']:.0%} ({o['speed']})"
+    ]
+
+
 def readme(f: dict, argv: list[str] | None, wall: float) -> str:
     cmd = "python benchmarks/atlas_vs_grid.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     lines = [
@@ -253,6 +320,8 @@ def readme(f: dict, argv: list[str] | None, wall: float) -> str:
         "",
         f"- {summary(f)}",
         f"- meets: {', '.join(f'{k} {v}' for k, v in f['meets'].items())}",
+        f"- labelled by {LABELLERS[f['labeller']]}: {f['speed']}",
+        *_other_line(f.get("other_labeller")),
         "",
         "## Where they disagree",
         "",

@@ -2,8 +2,9 @@
 
 Effort weight (x) against time weight (y) like :func:`evorew.record.figures
 .weight_skill_map_figure`; every lattice point fills its cell (half way to its neighbours)
-with the colour of its label: the class's colour (original task blue, other task green, no
-policy red), one shade per label within a class. The grid's points are overlaid as circles,
+with the colour of its label: a hue of the label's class (original task blues and purples,
+other task greens, no policy reds; fast, base and slow pours purple, blue and cyan), lighter
+for a label's variants (:func:`label_colours`). The grid's points are overlaid as circles,
 filled with their own label's colour when a grid run's labels are given.
 """
 
@@ -11,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
@@ -20,19 +20,52 @@ from matplotlib.patches import Patch
 from evorew.atlas.boundaries import lattice_rows
 from evorew.record.figures import CLASS_NAMES
 
-#: A colour map per class for its labels' shades (the classes' colours of the report).
-_CLASS_MAPS = {"original": "Blues", "other": "Greens", "none": "Reds"}
+#: Hues per class, from the report's class colours (tab10: original blue, other green, no policy
+#: red) and their neighbours. The original task's pours take a hue by pace, so that fast,
+#: base and slow read apart at a glance: fast purple, base blue, slow cyan; its other labels
+#: take the hues left. Within a hue, a label's variants (``slow pour, dosed``) are lighter.
+_CLASS_HUES = {
+    "original": ("tab:blue", "tab:purple", "tab:cyan", "tab:gray"),
+    "other": ("tab:green", "tab:olive", "tab:brown", "tab:pink"),
+    "none": ("tab:red", "tab:orange"),
+}
+_PACE_HUES = {"fast": "tab:purple", "base": "tab:blue", "slow": "tab:cyan"}
+
+
+def _pace(klass: str, family: str) -> str | None:
+    """The pace word (fast, base, slow) of an original-task label family, else None."""
+    word = (family.split() or [""])[0]
+    return word if klass == "original" and word in _PACE_HUES else None
 
 
 def label_colours(labels: pd.DataFrame) -> dict[str, tuple]:
-    """{label: RGBA}: per class, its labels (sorted) spread over the class's colour map."""
+    """{label: RGBA}: per class, one hue per label family (the label's text before its first
+    comma; in the original task its pace: fast, base or slow), from the class's hues
+    (:data:`_CLASS_HUES`); the family's first label (sorted: the plain one) in the hue, each
+    further variant mixed 30 % more with white. A class with more families than hues reuses
+    them, lighter."""
+    from matplotlib.colors import to_rgb
+
     out: dict[str, tuple] = {}
-    pairs = labels[["label", "label_class"]].drop_duplicates()
+    pairs = labels[["label", "label_class"]].astype(str).drop_duplicates()
     for klass, group in pairs.groupby("label_class"):
-        cmap = colormaps[_CLASS_MAPS.get(str(klass), "Greys")]
-        names = sorted(set(group["label"].astype(str)))
-        for k, name in enumerate(names):
-            out[name] = cmap(0.75 - 0.45 * k / max(1, len(names) - 1) if len(names) > 1 else 0.6)
+        families: dict[str, list[str]] = {}
+        for name in sorted(set(group["label"])):
+            families.setdefault(name.split(",")[0].strip(), []).append(name)
+        paced = {_PACE_HUES[p] for f in families if (p := _pace(klass, f))}
+        hues = _CLASS_HUES.get(klass, ("tab:gray",))
+        free = [h for h in hues if h not in paced] or list(hues)
+        k = 0
+        for family, names in families.items():
+            if pace := _pace(klass, family):
+                hue, lift = _PACE_HUES[pace], 0.0
+            else:
+                hue, lift = free[k % len(free)], 0.25 * (k // len(free))
+                k += 1
+            rgb = np.array(to_rgb(hue))
+            for v, name in enumerate(names):
+                mix = min(0.8, lift + 0.3 * v)
+                out[name] = (*(rgb + (1.0 - rgb) * mix), 1.0)
     return out
 
 

@@ -57,6 +57,8 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
         str(tmp_path / "run"),
         "--out",
         str(out),
+        "--labeller",
+        "own",
     ]
     for o in [*TINY, "grid_z=[-1.0, 1.0]"]:
         args += ["--set", o]
@@ -89,9 +91,44 @@ def test_the_benchmark_compares_the_atlas_with_the_grid(tmp_path):
     assert "- command: `python benchmarks/atlas_vs_grid.py --grid" in readme
     assert "wall time" in readme and "label agreement" in readme
     assert f["atlas_train_s"] > 0 and f["atlas_eval_s"] > 0
-    assert bench.main(args) == 0  # given again: the run is resumed, not retrained
+    with pytest.raises(SystemExit, match="has no episodes"):
+        bench.main([*args, "--labeller", "grid"])  # the grid folder holds no episodes.csv
+    assert f["labeller"] == "own" and f["other_labeller"] is None  # no grid episodes to fit
+    # the grid's episodes: here the atlas's own (any real feature table fits a model)
+    from evorew.pipeline import run_features
+
+    run_features(tmp_path / "run")[1].to_csv(grid / "episodes.csv", index=False)
+    assert bench.main([*args, "--labeller", "grid"]) == 0  # given again: resumed, not retrained
     again = json.loads((out / "findings.json").read_text())
-    assert again["atlas_train_s"] == f["atlas_train_s"] and again["per_point"] == per
+    assert again["atlas_train_s"] == f["atlas_train_s"]
+    assert [p["ttt_atlas"] for p in again["per_point"]] == [p["ttt_atlas"] for p in per]
+    assert (
+        again["labeller"] == "grid"
+        and again["speed"] == bench.grid_label_model(grid).speed.describe()
+    )
+    assert again["other_labeller"]["labeller"] == "own"
+    assert "labelled by the grid's label model" in (out / "README.md").read_text()
+    labelled = RunStore.open(tmp_path / "run").candidates()
+    assert list(
+        labelled.set_index("candidate").loc[
+            [p["atlas_candidate"] for p in again["per_point"]], "label"
+        ]
+    ) == [p["atlas"] for p in again["per_point"]]
+
+
+def test_the_grid_labeller_refitted_on_a_committed_result_gives_its_labels():
+    """The atlas is labelled by the grid's label model refitted on the grid's exported episodes:
+    on the committed quick result that model names every policy as the grid run named it."""
+    from evorew.behaviour.model import policy_labels
+
+    grid = ROOT / "paper_repro" / "results" / "quick"
+    model = _bench().grid_label_model(grid)
+    feats = pd.read_csv(grid / "episodes.csv").drop(columns=["label", "label_class"])
+    pol = policy_labels(model.apply(feats)).set_index("candidate")["label"]
+    cands = pd.read_csv(grid / "candidates.csv")
+    cands = cands[cands["status"] == "done"]
+    assert list(pol.loc[cands["candidate"]]) == list(cands["label"])
+    assert model.speed.paired
 
 
 COMMITTED = ROOT / "paper_repro" / "results" / "atlas"

@@ -238,6 +238,22 @@ def test_a_log_scale_lattice_is_mapped_on_a_log_w_t_axis():
     assert atlas_map_figure(_labelled(labels)).axes[0].get_yscale() == "linear"
 
 
+def test_fast_base_and_slow_pours_get_colours_a_reader_tells_apart():
+    from evorew.atlas.figure import label_colours
+
+    names = ["fast pour", "base pour", "slow pour", "slow pour, dosed", "base pour, keeps pouring"]
+    names += ["rim cleaning", "mixing", "no policy"]
+    classes = ["original"] * 5 + ["other"] * 2 + ["none"]
+    c = label_colours(pd.DataFrame({"label": names, "label_class": classes}))
+    rgb = {n: np.array(c[n][:3]) for n in names}
+    gaps = [np.linalg.norm(rgb[a] - rgb[b]) for i, a in enumerate(names) for b in names[i + 1 :]]
+    assert min(gaps) > 0.15, gaps  # no two labels' colours alike
+    fast, base, slow = (rgb[n] for n in ("fast pour", "base pour", "slow pour"))
+    assert fast[0] > base[0] + 0.3 and slow[1] > base[1] + 0.2  # purple, blue, cyan: other hues
+    assert rgb["slow pour, dosed"].sum() > slow.sum()  # a variant: its family's hue, lighter
+    assert rgb["no policy"][0] > 0.7 and rgb["mixing"][1] > rgb["mixing"][0]  # red; green
+
+
 def test_the_filled_map_draws_a_labelled_lattice():
     t = _labelled([["base pour", "no policy"], ["slow pour", "no policy"]])
     fig = atlas_map_figure(t, grid_points=[(4.0, 0.5)])
