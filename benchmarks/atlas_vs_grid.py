@@ -293,6 +293,10 @@ def summary(f: dict) -> str:
     )
 
 
+def _s(t: float | None) -> str:
+    return "never reaches the target" if t is None else f"{t:.2f} s"
+
+
 def _other_line(o: dict | None) -> list[str]:
     if not o:
         return []
@@ -328,9 +332,12 @@ def readme(f: dict, argv: list[str] | None, wall: float) -> str:
     ]
     if not f["disagreements"]:
         lines.append("Nowhere: every grid point has the grid's label.")
+    if f["disagreements"]:
+        lines += ["Each with its time to target (mean over the episodes that reach it):", ""]
     for d in f["disagreements"]:
         lines.append(
-            f"- w_t {d['w_t']:g}, w_e {d['w_e']:g}: grid `{d['grid']}`, atlas `{d['atlas']}`"
+            f"- w_t {d['w_t']:g}, w_e {d['w_e']:g}: grid `{d['grid']}` ({_s(d['ttt_grid'])}), "
+            f"atlas `{d['atlas']}` ({_s(d['ttt_atlas'])})"
         )
     lines += ["", "Files: `findings.json`, `atlas_map.png` / `.pdf`.", ""]
     return "\n".join(lines)
