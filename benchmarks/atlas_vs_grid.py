@@ -330,10 +330,10 @@ def readme(f: dict, argv: list[str] | None, wall: float) -> str:
         "## Where they disagree",
         "",
     ]
-    if not f["disagreements"]:
-        lines.append("Nowhere: every grid point has the grid's label.")
     if f["disagreements"]:
         lines += ["Each with its time to target (mean over the episodes that reach it):", ""]
+    else:
+        lines.append("Nowhere: every grid point has the grid's label.")
     for d in f["disagreements"]:
         lines.append(
             f"- w_t {d['w_t']:g}, w_e {d['w_e']:g}: grid `{d['grid']}` ({_s(d['ttt_grid'])}), "
