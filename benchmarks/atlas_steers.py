@@ -84,7 +84,6 @@ def train(run_dir: Path, config: SearchConfig) -> str:
     A started run with another config (but for where it runs and its budget) is an error."""
     from evorew.pipeline import label_run
     from evorew.search import loop
-    from evorew.search.progress import Progress
     from evorew.search.store import RunStore
 
     if (run_dir / "run.json").exists():
@@ -107,15 +106,7 @@ def train(run_dir: Path, config: SearchConfig) -> str:
         what = "resumed"
     else:
         what = "started"
-    progress = Progress(run_dir, total=0)
-    try:
-        if what == "resumed":
-            loop.resume(run_dir, live=progress, budget=config.budget)
-        else:
-            loop.run_explore(config, run_dir, live=progress)
-    finally:
-        progress.close()
-    label_run(run_dir)
+    compare_explore.drive(run_dir, config, "explore", resume=what == "resumed")
     return what
 
 

@@ -105,9 +105,7 @@ def finished(stop: str) -> bool:
 def run_method(run_dir: Path, config: SearchConfig, mode: str) -> str:
     """Run (or resume, or leave alone when complete) one method's run and label it; returns
     what was done. A started run with another config is an error naming the keys."""
-    from evorew.pipeline import label_run
     from evorew.search import loop
-    from evorew.search.progress import Progress
     from evorew.search.store import RunStore
 
     if (run_dir / "run.json").exists():
@@ -127,9 +125,21 @@ def run_method(run_dir: Path, config: SearchConfig, mode: str) -> str:
         what = "resumed"
     else:
         what = "started"
+    drive(run_dir, config, mode, resume=what == "resumed")
+    stop = RunStore.open(run_dir).meta.get("last_stop", "complete")
+    return what if finished(stop) else f"{what}, stopped: {stop}"
+
+
+def drive(run_dir: Path, config: SearchConfig, mode: str, resume: bool) -> None:
+    """Start the ``mode`` run of ``config`` at ``run_dir``, or resume it under ``config``'s
+    budget, with a progress line; then label it."""
+    from evorew.pipeline import label_run
+    from evorew.search import loop
+    from evorew.search.progress import Progress
+
     progress = Progress(run_dir, total=0)
     try:
-        if what == "resumed":
+        if resume:
             loop.resume(run_dir, live=progress, budget=config.budget)
         elif mode == "grid":
             loop.run_grid(config, run_dir, live=progress)
@@ -138,8 +148,6 @@ def run_method(run_dir: Path, config: SearchConfig, mode: str) -> str:
     finally:
         progress.close()
     label_run(run_dir)
-    stop = RunStore.open(run_dir).meta.get("last_stop", "complete")
-    return what if finished(stop) else f"{what}, stopped: {stop}"
 
 
 def found(cands: pd.DataFrame, budget: int) -> tuple[pd.DataFrame, dict]:
