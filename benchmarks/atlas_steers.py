@@ -3,7 +3,8 @@
 
     python benchmarks/atlas_steers.py --atlas ATLAS_RUN --runs DIR [--population 3]
         [--generations 1] [--seed 0] [--profile quick] [--grid paper_repro/results/quick]
-        [--only plain|atlas] [--out paper_repro/results/atlas/steered] [--set KEY=VALUE ...]
+        [--only plain|atlas | --analyse-only] [--out paper_repro/results/atlas/steered]
+        [--set KEY=VALUE ...]
 
 It trains (or resumes, or leaves alone when finished) two explore runs that differ only in
 where generation 0 starts, after the baseline:
@@ -15,7 +16,8 @@ where generation 0 starts, after the baseline:
 Both train ``--population`` children per generation for ``--generations`` generations (later
 generations fine-tune novelty-selected parents, as explore does), so their env steps are equal
 by construction. ``--only`` trains one of them, so that two processes (one per core) can train
-them side by side; the analysis is written when both have finished.
+them side by side; the analysis is written when both have finished (``--analyse-only``: from
+the runs as they are, counting the finished policies within the steps both have spent).
 
 For each run it counts, in its planning order, the distinct labels and the distinct skills (a
 label of the original or other-task class; ``paper_repro/compare_explore.py``'s counting), the
@@ -240,6 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--generations", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--only", choices=METHODS, help="train only this run (then no analysis)")
+    p.add_argument(
+        "--analyse-only", action="store_true", help="write the outputs from the runs as they are"
+    )
     p.add_argument("--out", type=Path, default=ROOT / "paper_repro/results/atlas/steered")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
@@ -250,14 +255,22 @@ def main(argv: list[str] | None = None) -> int:
         base = paper_run.build_config(args.profile, args.overrides)
         starts = start_weights(args.atlas)
         configs = method_configs(base, starts, args.population, args.generations, args.seed)
-        for m in [args.only] if args.only else METHODS:
+        for m in [] if args.analyse_only else [args.only] if args.only else METHODS:
             print(f"{m}: {args.runs / f'explore_{m}'}", flush=True)
             print(f"  {train(args.runs / f'explore_{m}', configs[m])}", flush=True)
     except (ConfigError, StoreError, ValueError) as e:
         print(f"benchmarks/atlas_steers.py: {e}", file=sys.stderr)
         return 2
-    if args.only:
+    if args.only and not args.analyse_only:
         return 0
+    missing = [m for m in METHODS if not (args.runs / f"explore_{m}/candidates.parquet").is_file()]
+    if missing:
+        print(
+            f"benchmarks/atlas_steers.py: no run of {', '.join(missing)} under {args.runs} to "
+            "compare: train it first (drop --analyse-only, or --only it)",
+            file=sys.stderr,
+        )
+        return 2
     model = atlas_vs_grid.grid_label_model(args.grid)
     atlas_steps = int(RunStore.open(args.atlas).meta.get("atlas_env_steps", 0))
     result = analyse(args.runs, model, atlas_steps)

@@ -27,6 +27,8 @@ def test_the_steered_and_the_plain_search_are_compared_at_the_same_budget(tmp_pa
         args += ["--set", o]
     assert bench.main([*args, "--only", "plain"]) == 0
     assert not (runs / "explore_atlas").exists() and not out.exists()  # one run, no analysis
+    assert bench.main([*args, "--analyse-only"]) == 2  # nothing to compare the plain run with
+    assert "no run of atlas" in capsys.readouterr().err
     assert bench.main(args) == 0
     plain, steered = (RunStore.open(runs / f"explore_{m}").candidates() for m in ("plain", "atlas"))
     assert list(steered["w_t"])[:3] == [1.0, 1.0, 4.0]  # baseline, boundaries
