@@ -149,8 +149,12 @@ def analyse(runs: Path, model, atlas_steps: int) -> dict:
         p = by[("plain", ruler)]["skills_per_million_env_steps"]
         a = by[("atlas", ruler)]["skills_per_million_env_steps"]
         ratios[ruler] = a / p if p and p > 0 else (math.inf if a and a > 0 else math.nan)
-    weights = {
-        m: [(round(float(r.w_t), 3), round(float(r.w_e), 3)) for r in t.itertuples()]
+    weights = {  # of the finished policies, in planning order
+        m: [
+            (round(float(r.w_t), 3), round(float(r.w_e), 3))
+            for r in t.itertuples()
+            if r.status in ("done", "failed")
+        ]
         for m, t in tables.items()
     }
     return {
@@ -179,7 +183,7 @@ def statement(result: dict) -> str:
     with_atlas = by[("atlas", "grid")]["skills_per_million_env_steps_with_atlas"]
     plain = by[("plain", "grid")]["skills_per_million_env_steps"]
     return (
-        f"at {result['budget_env_steps']:,} env steps each: " + "; ".join(parts) + ". With the "
+        f"At {result['budget_env_steps']:,} env steps each: " + "; ".join(parts) + ". With the "
         f"atlas's {result['atlas_env_steps']:,} training steps counted, the steered search finds "
         f"{with_atlas:.3f} skills per million env steps (grid labeller), against {plain:.3f}"
     )
@@ -218,7 +222,7 @@ def write(out: Path, result: dict, argv: list[str], wall: float) -> None:
         "",
         markdown_table(csv),
         "",
-        "Weights of generation 0 and on (w_t, w_e):",
+        "Weights (w_t, w_e) of the finished policies, in the order they were planned:",
         "",
         *(f"- {m}: {w}" for m, w in result["weights"].items()),
         "",
