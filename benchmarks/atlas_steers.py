@@ -216,7 +216,8 @@ def write(out: Path, result: dict, argv: list[str], wall: float) -> None:
         f"- command: `python benchmarks/atlas_steers.py {shlex.join(argv)}`",
         f"- commit: `{source_commit()}`",
         f"- machine: {os.cpu_count()} CPU cores, {platform.machine()}, {platform.system()}",
-        f"- wall time of this command: {wall / 60:.1f} min",
+        f"- wall time of this command: {wall / 60:.1f} min (training included only where this "
+        "invocation trained; `train_seconds` of each run's table has every policy's)",
         "",
         f"**{result['statement']}.**",
         "",

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import pytest
 
@@ -58,3 +59,31 @@ def test_the_steered_and_the_plain_search_are_compared_at_the_same_budget(tmp_pa
     with pytest.raises(SystemExit):
         bench.main([*args, "--population", "1"])
     assert bench.main([*args, "--set", "sigma_e=0.1"]) == 2  # another config than the runs'
+
+
+COMMITTED = Path(__file__).resolve().parents[2] / "paper_repro/results/atlas/steered"
+
+
+@pytest.mark.skipif(not (COMMITTED / "steered.json").is_file(), reason="no committed result")
+def test_the_committed_steered_search_result_follows_from_its_rows():
+    """The committed item-4 result: its ratios and skills per env step are what its rows give."""
+    import pandas as pd
+
+    f = json.loads((COMMITTED / "steered.json").read_text())
+    rows = pd.read_csv(COMMITTED / "steered.csv")
+    assert len(rows) == 4 and set(rows["env_steps"]) == {f["budget_env_steps"]}
+    for r in rows.itertuples():
+        assert r.skills_per_million_env_steps == pytest.approx(
+            r.distinct_skills / (r.env_steps / 1e6)
+        )
+    by = rows.set_index(["method", "ruler"])
+    for ruler, ratio in f["ratio_atlas_over_plain"].items():
+        a, p = (
+            by.loc[("atlas", ruler), "distinct_skills"],
+            by.loc[("plain", ruler), "distinct_skills"],
+        )
+        assert ratio == pytest.approx(a / p)
+    steps = f["budget_env_steps"] + f["atlas_env_steps"]
+    assert by.loc[("atlas", "grid"), "skills_per_million_env_steps_with_atlas"] == pytest.approx(
+        by.loc[("atlas", "grid"), "distinct_skills"] / (steps / 1e6)
+    )
